@@ -1,0 +1,160 @@
+"""The Shader model: what a parsed, checked .shlb shader is, independent of any GPU."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from wgshlb.diagnostics import SourceFile
+from wgshlb.language.types import PropertyType
+
+# --- constant expressions (kept as trees so symbolic bounds and printing back work) ---
+
+
+@dataclass(frozen=True)
+class Number:
+    value: int | float
+    text: str
+    offset: int
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A bare name: another property of the same shader, or `true`/`false`."""
+
+    name: str
+    offset: int
+
+
+@dataclass(frozen=True)
+class Call:
+    name: str  # rgb, rgba, vec, or a type name used as constructor
+    args: tuple[Expr, ...]
+    offset: int
+
+
+@dataclass(frozen=True)
+class Negate:
+    operand: Expr
+    sign: str
+    offset: int
+
+
+@dataclass(frozen=True)
+class Binary:
+    op: str
+    left: Expr
+    right: Expr
+    offset: int
+
+
+Expr = Number | Reference | Call | Negate | Binary
+
+
+def expr_source(expr: Expr) -> str:
+    """The expression printed back as .shlb text (fully parenthesised where needed)."""
+    match expr:
+        case Number(text=text):
+            return text
+        case Reference(name=name):
+            return name
+        case Call(name=name, args=args):
+            return f"{name}({', '.join(expr_source(a) for a in args)})"
+        case Negate(operand=operand, sign=sign):
+            return f"{sign}{_operand_source(operand)}"
+        case Binary(op=op, left=left, right=right):
+            return f"{_operand_source(left)} {op} {_operand_source(right)}"
+    raise TypeError(expr)
+
+
+def _operand_source(expr: Expr) -> str:
+    text = expr_source(expr)
+    return f"({text})" if isinstance(expr, Binary | Negate) else text
+
+
+def references(expr: Expr) -> list[Reference]:
+    match expr:
+        case Reference():
+            return [expr]
+        case Call(args=args):
+            return [r for a in args for r in references(a)]
+        case Negate(operand=operand):
+            return references(operand)
+        case Binary(left=left, right=right):
+            return references(left) + references(right)
+    return []
+
+
+# --- the shader model ---
+
+
+@dataclass(frozen=True)
+class Bound:
+    """One end of a range: its value now, and its expression when it names a property."""
+
+    value: float
+    expr: Expr
+
+    @property
+    def symbolic(self) -> bool:
+        return bool(references(self.expr))
+
+    def as_json(self) -> float | str:
+        return expr_source(self.expr) if self.symbolic else self.value
+
+
+@dataclass(frozen=True)
+class Range:
+    min: Bound
+    max: Bound
+    implicit: bool = False  # the 0..1 a color gets when its range is omitted
+
+
+@dataclass
+class Property:
+    name: str
+    type: PropertyType
+    default: tuple[float, ...]  # flattened, column-major, as stored (bool as 0/1)
+    default_exprs: tuple[Expr, ...] | None  # None when the default was omitted
+    range: Range | None
+    offset: int  # of the declaration in the source
+
+
+@dataclass(frozen=True)
+class Parameter:
+    qualifiers: tuple[str, ...]
+    type_name: str
+    type_offset: int
+    name: str
+    array_length: int = 0
+
+
+@dataclass
+class Function:
+    """A GLSL function of a Method block, kept verbatim with its position."""
+
+    name: str
+    return_type: str
+    return_type_offset: int
+    parameters: tuple[Parameter, ...]
+    start: int  # character span of the whole definition in the source
+    end: int
+    name_offset: int
+    body_offset: int  # of the body's opening brace
+
+    def source_text(self, source: SourceFile) -> str:
+        return source.text[self.start : self.end]
+
+
+@dataclass
+class Shader:
+    name: str
+    source: SourceFile
+    offset: int  # of the `Shader` keyword
+    properties: list[Property] = field(default_factory=list)
+    functions: list[Function] = field(default_factory=list)
+
+    def property(self, name: str) -> Property:
+        for prop in self.properties:
+            if prop.name == name:
+                return prop
+        raise KeyError(name)

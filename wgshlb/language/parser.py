@@ -1,0 +1,237 @@
+"""Lark parse of .shlb text into declarations, with every syntax error as a Diagnostic."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+from lark import Lark, Token, Tree
+from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+
+from wgshlb.diagnostics import Diagnostic, SourceFile, at
+from wgshlb.language.model import (
+    Binary,
+    Call,
+    Expr,
+    Function,
+    Negate,
+    Number,
+    Parameter,
+    Reference,
+)
+
+
+@dataclass
+class PropertyDecl:
+    type_name: str
+    type_offset: int
+    name: str
+    name_offset: int
+    array_length: int | None  # None: not an array; the literal as written otherwise
+    array_offset: int
+    initializer: list[Expr] | None
+    initializer_offset: int
+    range: list[Expr] | None
+    range_offset: int
+
+
+@dataclass
+class ShaderDecl:
+    name: str
+    offset: int
+    name_offset: int
+    properties: list[PropertyDecl]
+    functions: list[Function]
+
+
+# What a user reads in "expected ..." instead of lark's terminal names.
+_TERMINAL_WORDS = {
+    "NAME": "a name",
+    "INT": "a number",
+    "FLOAT": "a number",
+    "SHADER": "'Shader'",
+    "PROPERTY": "'Property'",
+    "METHOD": "'Method'",
+    "SUM_OP": "'+' or '-'",
+    "MUL_OP": "an operator",
+    "BODY_TEXT": "GLSL code",
+    "$END": "end of file",
+}
+
+
+_MAX_SYNTAX_ERRORS = 20
+_COMMENT = re.compile(r"//[^\n]*|/\*(?:.|\n)*?\*/")
+
+
+@cache
+def _lark() -> Lark:
+    grammar = (Path(__file__).with_name("shlb.lark")).read_text()
+    return Lark(grammar, parser="lalr", propagate_positions=True, maybe_placeholders=False)
+
+
+def _describe_terminal(name: str) -> str:
+    if name in _TERMINAL_WORDS:
+        return _TERMINAL_WORDS[name]
+    pattern = _lark().get_terminal(name).pattern
+    return f"'{pattern.value}'" if pattern.type == "str" else name.lower()
+
+
+def _expected(names: set[str]) -> str:
+    words = sorted({_describe_terminal(n) for n in names})
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
+
+
+def _found(token: Token) -> str:
+    if token.type == "$END":
+        return "end of file"
+    return f"'{token.value}'"
+
+
+def _syntax_diagnostic(source: SourceFile, error: UnexpectedInput) -> Diagnostic:
+    if isinstance(error, UnexpectedCharacters):
+        char = source.text[error.pos_in_stream]
+        if source.text.startswith("/*", error.pos_in_stream):
+            message = "unterminated comment: '/*' has no matching '*/'"
+        else:
+            message = f"unexpected character '{char}'"
+        return at(source, error.pos_in_stream, message)
+    token = getattr(error, "token", None)
+    if isinstance(error, UnexpectedEOF) or token is None or token.type == "$END":
+        return _end_of_file_diagnostic(source)
+    assert isinstance(error, UnexpectedToken)
+    message = f"expected {_expected(error.expected)}, found {_found(token)}"
+    return at(source, token.start_pos, message)
+
+
+def _end_of_file_diagnostic(source: SourceFile) -> Diagnostic:
+    """Point at the end of the text, naming the innermost '{' left open if there is one."""
+    stripped = _COMMENT.sub(lambda m: " " * len(m.group()), source.text)
+    open_braces: list[int] = []
+    for i, char in enumerate(stripped):
+        if char == "{":
+            open_braces.append(i)
+        elif char == "}" and open_braces:
+            open_braces.pop()
+    end = len(source.text.rstrip())
+    last = max(end - 1, 0)
+    if open_braces:
+        line, col = source.position(open_braces[-1])
+        return at(source, last, f"unexpected end of file: the '{{' at {line}:{col} is never closed")
+    return at(source, last, "unexpected end of file")
+
+
+def parse(source: SourceFile) -> tuple[list[ShaderDecl], list[Diagnostic]]:
+    """Parse a whole file, reporting every syntax error.
+
+    After an error the offending line is blanked (positions stay valid) and the text is
+    parsed again: one message a line, and the lines after a mistake still get checked.
+    """
+    diagnostics: list[Diagnostic] = []
+    text = source.text
+    while True:
+        try:
+            tree = _lark().parse(text)
+        except UnexpectedInput as error:
+            diagnostic = _syntax_diagnostic(source, error)
+            diagnostics.append(diagnostic)
+            line_start = source.offset_of(diagnostic.line, 1)
+            line_end = text.find("\n", line_start)
+            line_end = len(text) if line_end < 0 else line_end
+            at_end = "end of file" in diagnostic.message
+            if at_end or len(diagnostics) >= _MAX_SYNTAX_ERRORS:
+                return [], diagnostics
+            text = text[:line_start] + " " * (line_end - line_start) + text[line_end:]
+            continue
+        if diagnostics:
+            return [], diagnostics
+        return [_shader(node) for node in tree.children], diagnostics
+
+
+def _shader(node: Tree) -> ShaderDecl:
+    keyword, name, *members = node.children
+    properties: list[PropertyDecl] = []
+    functions: list[Function] = []
+    for member in members:
+        if member.data == "property_block":
+            properties += [_property(p) for p in member.children[1:]]
+        else:
+            functions += [_function(f) for f in member.children[1:]]
+    return ShaderDecl(str(name), keyword.start_pos, name.start_pos, properties, functions)
+
+
+def _property(node: Tree) -> PropertyDecl:
+    type_token, name_token, *rest = node.children
+    decl = PropertyDecl(
+        str(type_token), type_token.start_pos, str(name_token), name_token.start_pos,
+        None, 0, None, 0, None, 0,
+    )
+    for part in rest:
+        if part.data == "array_size":
+            decl.array_length, decl.array_offset = int(part.children[0]), part.meta.start_pos
+        elif part.data == "initializer":
+            exprs = part.children[0].children if part.children else []
+            decl.initializer = [_expr(e) for e in exprs]
+            decl.initializer_offset = part.meta.start_pos
+        else:
+            decl.range = [_expr(e) for e in part.children]
+            decl.range_offset = part.meta.start_pos
+    return decl
+
+
+def _function(node: Tree) -> Function:
+    return_type, name, *rest = node.children
+    parameters: list[Parameter] = []
+    if rest[0].data == "params":
+        for param in rest[0].children:
+            names = [c for c in param.children if isinstance(c, Token)]
+            arrays = [c for c in param.children if isinstance(c, Tree)]
+            type_token = names[-2] if len(names) >= 2 else names[0]
+            parameters.append(
+                Parameter(
+                    qualifiers=tuple(str(n) for n in names[:-2]),
+                    type_name=str(type_token),
+                    type_offset=type_token.start_pos,
+                    name=str(names[-1]) if len(names) >= 2 else "",
+                    array_length=int(arrays[0].children[0]) if arrays else 0,
+                )
+            )
+    return Function(
+        name=str(name),
+        return_type=str(return_type),
+        return_type_offset=return_type.start_pos,
+        parameters=tuple(parameters),
+        start=node.meta.start_pos,
+        end=node.meta.end_pos,
+        name_offset=name.start_pos,
+        body_offset=rest[-1].meta.start_pos,
+    )
+
+
+def _number(token: Token) -> Number:
+    text = str(token)
+    if token.type == "INT":
+        return Number(int(text.rstrip("uU")), text, token.start_pos)
+    return Number(float(text.rstrip("fF")), text, token.start_pos)
+
+
+def _expr(node: Tree | Token) -> Expr:
+    if isinstance(node, Token):  # only reached through the `?expr` inlining of literals
+        return _number(node)
+    match node.data:
+        case "int_literal" | "float_literal":
+            return _number(node.children[0])
+        case "reference":
+            token = node.children[0]
+            return Reference(str(token), token.start_pos)
+        case "call":
+            name, args = node.children
+            return Call(str(name), tuple(_expr(a) for a in args.children), name.start_pos)
+        case "negate":
+            sign, operand = node.children
+            return Negate(_expr(operand), str(sign), sign.start_pos)
+        case "binary":
+            left, op, right = node.children
+            return Binary(str(op), _expr(left), _expr(right), node.meta.start_pos)
+    raise ValueError(f"unknown expression node {node.data}")

@@ -1,0 +1,353 @@
+"""Semantic checks turning parsed declarations into Shader models."""
+
+from __future__ import annotations
+
+from wgshlb.diagnostics import Diagnostic, SourceFile, at
+from wgshlb.language.expressions import EvaluationError, Value, evaluate
+from wgshlb.language.model import (
+    Bound,
+    Expr,
+    Function,
+    Number,
+    Property,
+    Range,
+    Reference,
+    Shader,
+    references,
+)
+from wgshlb.language.parser import PropertyDecl, ShaderDecl
+from wgshlb.language.reserved import reserved_reason
+from wgshlb.language.types import TYPES, PropertyType, ValueType
+
+# Types a method signature may use besides the property types.
+_SIGNATURE_TYPES = frozenset(
+    {"void", "double", "bvec2", "bvec3", "bvec4", "dvec2", "dvec3", "dvec4"}
+    | {f"mat{c}x{r}" for c in (2, 3, 4) for r in (2, 3, 4)}
+    | {f"dmat{c}x{r}" for c in (2, 3, 4) for r in (2, 3, 4)}
+    | {"dmat2", "dmat3", "dmat4"}
+    | set(TYPES)
+)
+_PARAMETER_QUALIFIERS = frozenset({"in", "out", "inout", "const"})
+
+
+def _default_value(value_type: ValueType) -> tuple[float, ...]:
+    """What an omitted default is: 0, identity for matrices, opaque white for color."""
+    if value_type.name == "color":
+        return (1.0, 1.0, 1.0, 1.0)
+    if value_type.is_matrix:
+        n = value_type.rows
+        return tuple(1.0 if c == r else 0.0 for c in range(n) for r in range(n))
+    zero = 0.0 if value_type.scalar == "float" else 0
+    return (zero,) * value_type.components
+
+
+class _AlreadyReported(EvaluationError):
+    """A reference to a property whose own error was reported: nothing more to say."""
+
+    def __init__(self) -> None:
+        super().__init__(0, "")
+
+
+class _ShaderChecker:
+    def __init__(self, source: SourceFile, decl: ShaderDecl) -> None:
+        self.source = source
+        self.decl = decl
+        self.diagnostics: list[Diagnostic] = []
+        self.types: dict[str, PropertyType] = {}
+        self.decls: dict[str, PropertyDecl] = {}
+        self.values: dict[str, Value | None] = {}  # None: the default has errors
+        self.failed: set[str] = set()
+
+    def error(self, offset: int, message: str) -> None:
+        self.diagnostics.append(at(self.source, offset, message))
+
+    def report(self, error: EvaluationError) -> None:
+        if not isinstance(error, _AlreadyReported):
+            self.error(error.offset, error.message)
+
+    def check_cycles(self) -> None:
+        """Report properties whose defaults or bounds name each other in a loop."""
+        graph = {
+            name: [r.name for e in (decl.initializer or []) + (decl.range or [])
+                   for r in references(e) if r.name in self.decls]
+            for name, decl in self.decls.items()
+        }
+        state: dict[str, int] = {}  # 1 on the DFS path, 2 done
+
+        def visit(name: str, path: list[str]) -> None:
+            state[name] = 1
+            for dependency in graph[name]:
+                if state.get(dependency) == 1:
+                    cycle = path[path.index(dependency):] + [dependency]
+                    self.failed.update(cycle)
+                    self.error(
+                        self.decls[dependency].name_offset,
+                        f"properties depend on each other: {' -> '.join(cycle)}",
+                    )
+                elif dependency not in state:
+                    visit(dependency, path + [dependency])
+            state[name] = 2
+
+        for name in graph:
+            if name not in state:
+                visit(name, [name])
+
+    # --- properties ---
+
+    def declare(self, decl: PropertyDecl) -> None:
+        reason = reserved_reason(decl.name)
+        if reason:
+            self.error(decl.name_offset, f"property name {reason}")
+        if decl.name in self.decls:
+            first = self.source.position(self.decls[decl.name].name_offset)
+            self.error(
+                decl.name_offset,
+                f"duplicate property '{decl.name}' (first declared at {first[0]}:{first[1]})",
+            )
+            return
+        self.decls[decl.name] = decl
+        element = TYPES.get(decl.type_name)
+        if element is None:
+            self.failed.add(decl.name)
+            self.error(
+                decl.type_offset,
+                f"unknown type '{decl.type_name}'; property types are {', '.join(TYPES)}",
+            )
+            return
+        length = 0
+        if decl.array_length is not None:
+            if decl.array_length < 1:
+                self.failed.add(decl.name)
+                self.error(decl.array_offset, "an array needs at least one element")
+                return
+            length = decl.array_length
+        self.types[decl.name] = PropertyType(element, length)
+
+    def resolve(self, name: str, ref: Reference) -> Value:
+        """The default of property `name`, for another property's expression."""
+        if name not in self.decls:
+            raise EvaluationError(ref.offset, f"unknown property '{name}'")
+        if name in self.failed or name not in self.types:
+            raise _AlreadyReported()
+        value = self.evaluate_default(name)
+        if value is None:
+            raise _AlreadyReported()
+        return value
+
+    def _evaluate(self, expr: Expr) -> Value:
+        return evaluate(expr, lambda ref: self.resolve(ref.name, ref))
+
+    def evaluate_default(self, name: str) -> Value | None:
+        if name in self.values:
+            return self.values[name]
+        decl, prop_type = self.decls[name], self.types[name]
+        value: Value | None
+        try:
+            if decl.initializer is None:
+                value = Value(_default_value(prop_type.element) * max(prop_type.array_length, 1),
+                              prop_type.element.scalar)
+            else:
+                parts = [self._evaluate(e) for e in decl.initializer]
+                value = self.shape_default(decl, prop_type, parts)
+        except EvaluationError as error:
+            self.report(error)
+            value = None
+        if value is None:
+            self.failed.add(name)
+        self.values[name] = value
+        return value
+
+    def shape_default(
+        self, decl: PropertyDecl, prop_type: PropertyType, parts: list[Value]
+    ) -> Value | None:
+        """Fit an initializer's values to the property's type, or report why not."""
+        element = prop_type.element
+        components = tuple(c for p in parts for c in p.components)
+        count, needed = len(components), prop_type.components
+        offset = decl.initializer_offset
+        if not parts:
+            self.error(offset, f"empty default for {prop_type.shlb} '{decl.name}'")
+            return None
+        if not prop_type.array_length and count == 1 and element.components > 1:
+            if element.is_matrix:  # a scalar fills the diagonal, as in GLSL
+                n = element.rows
+                components = tuple(components[0] if c == r else 0 for c in range(n)
+                                   for r in range(n))
+            else:
+                components = components * element.components
+        elif element.name == "color" and not prop_type.array_length and count == 3:
+            components = components + (1.0,)
+        elif count != needed:
+            hint = " (or 1 to fill all)" if element.components > 1 and not prop_type.array_length \
+                else ""
+            self.error(
+                offset,
+                f"default of '{decl.name}' has {count} component{'s' * (count != 1)}; "
+                f"{prop_type.shlb} needs {needed}{hint}",
+            )
+            return None
+        kinds = {p.kind for p in parts}
+        scalar = element.scalar
+        if scalar == "bool":
+            if "float" in kinds or any(c not in (0, 1) for c in components):
+                self.error(offset, f"default of bool '{decl.name}' must be true, false, 0 or 1")
+                return None
+            return Value(tuple(int(c) for c in components), "bool")
+        if scalar in ("int", "uint"):
+            if "float" in kinds:
+                self.error(offset, f"default of {prop_type.shlb} '{decl.name}' must be integers")
+                return None
+            if scalar == "uint" and any(c < 0 for c in components):
+                self.error(offset, f"default of uint '{decl.name}' cannot be negative")
+                return None
+            limit = (-(2**31), 2**31 - 1) if scalar == "int" else (0, 2**32 - 1)
+            if any(not limit[0] <= c <= limit[1] for c in components):
+                self.error(offset, f"default of '{decl.name}' does not fit in 32 bits")
+                return None
+            return Value(tuple(int(c) for c in components), "int")
+        if "bool" in kinds:
+            self.error(offset, f"default of {prop_type.shlb} '{decl.name}' must be numbers")
+            return None
+        return Value(tuple(float(c) for c in components), "float")
+
+    def bound(self, expr: Expr) -> Bound | None:
+        try:
+            value = self._evaluate(expr)
+        except EvaluationError as error:
+            self.report(error)
+            return None
+        if not value.is_scalar or value.kind == "bool":
+            self.error(expr.offset, "a range bound must be a single number")
+            return None
+        return Bound(float(value.components[0]), expr)
+
+    def property_range(self, decl: PropertyDecl, prop_type: PropertyType) -> Range | None:
+        element = prop_type.element
+        if decl.range is None:
+            if element.name == "color":
+                zero, one = Number(0.0, "0", decl.name_offset), Number(1.0, "1", decl.name_offset)
+                return Range(Bound(0.0, zero), Bound(1.0, one), implicit=True)
+            return None
+        if element.scalar == "bool":
+            self.error(decl.range_offset, f"bool '{decl.name}' takes no range")
+            return None
+        exprs = decl.range
+        if len(exprs) == 1:  # `(max)`: from zero to max
+            exprs = [Number(0, "0", decl.range_offset), exprs[0]]
+        low, high = (self.bound(e) for e in exprs)
+        if low is None or high is None:
+            return None
+        if low.value > high.value:
+            self.error(
+                decl.range_offset,
+                f"range of '{decl.name}' has min {low.value:g} > max {high.value:g}",
+            )
+            return None
+        return Range(low, high)
+
+    def check_in_range(self, decl: PropertyDecl, value: Value, prop_range: Range) -> bool:
+        low, high = prop_range.min.value, prop_range.max.value
+        outside = [c for c in value.components if not low <= c <= high]
+        if outside:
+            where = decl.initializer_offset if decl.initializer is not None else decl.name_offset
+            self.error(
+                where,
+                f"default of '{decl.name}' ({outside[0]:g}) is outside its range "
+                f"{low:g}..{high:g}",
+            )
+            return False
+        return True
+
+    def build_property(self, decl: PropertyDecl) -> Property | None:
+        if decl.name in self.failed or decl.name not in self.types:
+            return None
+        value = self.evaluate_default(decl.name)
+        prop_type = self.types[decl.name]
+        prop_range = self.property_range(decl, prop_type)
+        if value is None:
+            return None
+        if prop_range is not None and not self.check_in_range(decl, value, prop_range):
+            return None
+        return Property(
+            name=decl.name,
+            type=prop_type,
+            default=value.components,
+            default_exprs=tuple(decl.initializer) if decl.initializer is not None else None,
+            range=prop_range,
+            offset=decl.type_offset,
+        )
+
+    # --- functions ---
+
+    def check_type_name(self, name: str, offset: int, what: str) -> None:
+        if name not in _SIGNATURE_TYPES:
+            self.error(offset, f"unknown {what} type '{name}'")
+
+    def check_function(self, function: Function, seen: dict[str, Function]) -> None:
+        reason = reserved_reason(function.name)
+        if reason:
+            self.error(function.name_offset, f"function name {reason}")
+        if function.name in seen:
+            line, col = self.source.position(seen[function.name].name_offset)
+            self.error(
+                function.name_offset,
+                f"duplicate function '{function.name}' (first defined at {line}:{col})",
+            )
+        else:
+            seen[function.name] = function
+        if function.name in self.decls:
+            self.error(
+                function.name_offset,
+                f"function '{function.name}' has the name of a property of this shader",
+            )
+        self.check_type_name(function.return_type, function.return_type_offset, "return")
+        for param in function.parameters:
+            if not param.name:
+                self.error(param.type_offset, "a parameter needs a type and a name")
+                continue
+            for qualifier in param.qualifiers:
+                if qualifier not in _PARAMETER_QUALIFIERS:
+                    self.error(param.type_offset, f"unknown parameter qualifier '{qualifier}'")
+            self.check_type_name(param.type_name, param.type_offset, "parameter")
+            if param.type_name == "void":
+                self.error(param.type_offset, "a parameter cannot be void")
+
+    def check_main_shader(self) -> None:
+        mains = [f for f in self.decl.functions if f.name == "MainShader"]
+        if not mains:
+            self.error(
+                self.decl.name_offset,
+                f"shader '{self.decl.name}' has no 'color MainShader()' in its Method blocks",
+            )
+            return
+        main = mains[0]
+        if main.return_type != "color":
+            self.error(
+                main.return_type_offset,
+                f"MainShader must return color, not {main.return_type}",
+            )
+        if main.parameters:
+            self.error(main.parameters[0].type_offset, "MainShader takes no parameters")
+
+    def run(self) -> Shader | None:
+        for decl in self.decl.properties:
+            self.declare(decl)
+        self.check_cycles()
+        properties = [p for p in (self.build_property(d) for d in self.decl.properties) if p]
+        seen: dict[str, Function] = {}
+        for function in self.decl.functions:
+            self.check_function(function, seen)
+        self.check_main_shader()
+        if self.diagnostics:
+            return None
+        return Shader(
+            self.decl.name, self.source, self.decl.offset, properties, list(self.decl.functions)
+        )
+
+
+def check_shader(source: SourceFile, decl: ShaderDecl) -> tuple[Shader | None, list[Diagnostic]]:
+    checker = _ShaderChecker(source, decl)
+    shader = checker.run()
+    # One report per position: a failed property is named by each expression using it.
+    unique = list({(d.line, d.col, d.message): d for d in checker.diagnostics}.values())
+    return shader, sorted(unique, key=lambda d: (d.line, d.col))

@@ -1,0 +1,91 @@
+"""The property types a .shlb file may declare, and how each is stored for the GPU."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ValueType:
+    """A scalar, vector or column-major matrix type of the .shlb language."""
+
+    name: str  # as written in .shlb: float, vec3, color, mat3, bool...
+    scalar: str  # float | int | uint | bool
+    columns: int  # 1 for scalars and vectors
+    rows: int  # vector size, or rows of a matrix
+
+    @property
+    def components(self) -> int:
+        return self.columns * self.rows
+
+    @property
+    def is_matrix(self) -> bool:
+        return self.columns > 1
+
+    @property
+    def glsl(self) -> str:
+        """The type the method code sees (`color` is a vec4)."""
+        return "vec4" if self.name == "color" else self.name
+
+    @property
+    def stored_scalar(self) -> str:
+        """Scalar kind in the uniform buffer: naga refuses bool there, so it is a uint."""
+        return "uint" if self.scalar == "bool" else self.scalar
+
+    @property
+    def needs_conversion(self) -> bool:
+        """Types naga refuses in uniform blocks; stored as other types and rebuilt in GLSL."""
+        return self.scalar == "bool" or (self.is_matrix and self.rows == 2)
+
+
+def _vector_name(scalar: str, n: int) -> str:
+    prefix = {"float": "", "int": "i", "uint": "u"}[scalar]
+    return f"{prefix}vec{n}"
+
+
+def _build_types() -> dict[str, ValueType]:
+    types: dict[str, ValueType] = {}
+    for scalar in ("float", "int", "uint", "bool"):
+        types[scalar] = ValueType(scalar, scalar, 1, 1)
+    for scalar in ("float", "int", "uint"):
+        for n in (2, 3, 4):
+            name = _vector_name(scalar, n)
+            types[name] = ValueType(name, scalar, 1, n)
+    types["color"] = ValueType("color", "float", 1, 4)
+    for n in (2, 3, 4):
+        types[f"mat{n}"] = ValueType(f"mat{n}", "float", n, n)
+    return types
+
+
+TYPES: dict[str, ValueType] = _build_types()
+
+
+def stored_glsl(value_type: ValueType) -> str:
+    """The GLSL type of one element as declared in the uniform block."""
+    if value_type.scalar == "bool":
+        return "uint"
+    if value_type.is_matrix and value_type.rows == 2:
+        return "vec4"  # one column per vec4; the block holds `vec4 m[columns]`
+    return value_type.glsl
+
+
+@dataclass(frozen=True)
+class PropertyType:
+    """A property's type: a value type, or a fixed-size 1-D array of one."""
+
+    element: ValueType
+    array_length: int = 0  # 0: not an array
+
+    @property
+    def components(self) -> int:
+        return self.element.components * max(self.array_length, 1)
+
+    @property
+    def shlb(self) -> str:
+        suffix = f"[{self.array_length}]" if self.array_length else ""
+        return self.element.name + suffix
+
+    @property
+    def glsl(self) -> str:
+        suffix = f"[{self.array_length}]" if self.array_length else ""
+        return self.element.glsl + suffix
