@@ -9,12 +9,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from wgshlb.diagnostics import Diagnostic, at
-from wgshlb.glsl.templates import template_text
+from wgshlb.glsl.templates import template_parts, template_text
 from wgshlb.language.model import Function, Shader
 from wgshlb.layout.block import BlockLayout, MemberLayout, layout_block
 
-_DIRECTIVE = re.compile(r"^//@(include|insert) (\w[\w.]*)\n", re.M)
 _PLACEHOLDER = re.compile(r"\$(\w+)")
+_MATERIAL_MEMBER = re.compile(r"\bmaterial\s*\.\s*(\w+)")
+_CALL = re.compile(r"\b(\w+)\s*\(")
 
 
 @dataclass(frozen=True)
@@ -78,102 +79,128 @@ Inserter = Callable[["AssembledShader"], None]
 
 
 def _template_runs(assembled: AssembledShader, name: str, inserts: dict[str, Inserter]) -> None:
-    """Append template `name`, expanding its //@include and //@insert lines."""
-    text = template_text(name)
-    position, line = 0, 1
-    for match in _DIRECTIVE.finditer(text):
-        chunk = text[position : match.start()]
-        if chunk:
-            assembled._append(chunk, Origin("template", template=name, line=line))
-        line += chunk.count("\n") + 1
-        kind, argument = match.groups()
-        if kind == "include":
-            _template_runs(assembled, argument, inserts)
+    """Append template `name`, generating code at its insert points."""
+    for part in template_parts(name):
+        if part.is_insert:
+            inserts[part.text](assembled)
         else:
-            inserts[argument](assembled)
-        position = match.end()
-    if text[position:]:
-        assembled._append(text[position:], Origin("template", template=name, line=line))
+            assembled._append(part.text, Origin("template", template=part.template,
+                                                line=part.line))
 
 
-def _declaration(member: MemberLayout, stored: bool) -> str:
-    """`    TYPE name[N];` for the block (`stored`) or the struct the methods see."""
-    prop_type = member.type
-    if stored:
-        base, _, count = member.glsl_type.partition("[")
-        suffix = f"[{count}" if count else ""
-    else:
-        base = prop_type.element.glsl
-        suffix = f"[{prop_type.array_length}]" if prop_type.array_length else ""
-    return f"    {base} {member.name}{suffix};\n"
+def converted_name(member: MemberLayout) -> str:
+    """The private global holding a member naga cannot read as the user declared it."""
+    return f"wgshlb_material_{member.name}"
+
+
+def _block_member(member: MemberLayout) -> str:
+    base, _, count = member.glsl_type.partition("[")
+    return f"    {base} {member.name}{'[' + count if count else ''};\n"
+
+
+def _converted_global(member: MemberLayout) -> str:
+    suffix = f"[{member.type.array_length}]" if member.type.array_length else ""
+    return f"{member.type.element.glsl} {converted_name(member)}{suffix};\n"
 
 
 def _load(member: MemberLayout) -> str:
-    """The statement copying one member from the block into `material`."""
+    """The statement rebuilding a converted member from its stored form."""
     element, length, name = member.type.element, member.type.array_length, member.name
     index = "[i]" if length else ""
     if element.scalar == "bool":
-        value = f"materialBlock.{name}{index} != 0u"
-    elif element.is_matrix and element.rows == 2:
-        first = "2 * i" if length else "0"
-        second = "2 * i + 1" if length else "1"
-        value = f"mat2(materialBlock.{name}[{first}].xy, materialBlock.{name}[{second}].xy)"
-    else:
-        return f"    material.{name} = materialBlock.{name};\n"
+        value = f"material.{name}{index} != 0u"
+    else:  # a two-row matrix stored as one vec4 a column
+        first, second = ("2 * i", "2 * i + 1") if length else ("0", "1")
+        value = f"mat2(material.{name}[{first}].xy, material.{name}[{second}].xy)"
+    target = converted_name(member)
     if length:
-        return f"    for (int i = 0; i < {length}; ++i) {{ material.{name}[i] = {value}; }}\n"
-    return f"    material.{name} = {value};\n"
+        return f"    for (int i = 0; i < {length}; ++i) {{ {target}[i] = {value}; }}\n"
+    return f"    {target} = {value};\n"
+
+
+def _converted(assembled: AssembledShader) -> list[MemberLayout]:
+    return [m for m in assembled.layout.members if m.type.element.needs_conversion]
 
 
 def _insert_material(assembled: AssembledShader) -> None:
     if not assembled.layout.members:
         return
     text = template_text("material_block.glsl")
-    writers = {
-        "block_members": lambda m: _declaration(m, stored=True),
-        "struct_members": lambda m: _declaration(m, stored=False),
-        "loads": _load,
+    members = {
+        "block_members": (assembled.layout.members, _block_member),
+        "converted_globals": (_converted(assembled), _converted_global),
+        "loads": (_converted(assembled), _load),
     }
     position = 0
     for match in _PLACEHOLDER.finditer(text):
         assembled._append(text[position : match.start()],
                           Origin("template", template="material_block.glsl",
                                  line=text.count("\n", 0, position) + 1))
-        for member in assembled.layout.members:
-            lines = writers[match.group(1)](member)
-            assembled._append(lines.rstrip("\n"), Origin("point", member.prop.offset))
+        chosen, writer = members[match.group(1)]
+        for member in chosen:
+            assembled._append(writer(member).rstrip("\n"), Origin("point", member.prop.offset))
             assembled._append("\n", Origin("template", template="material_block.glsl"))
         position = match.end() + 1  # the placeholder's own line break
     assembled._append(text[position:], Origin("template", template="material_block.glsl",
                                               line=text.count("\n", 0, position) + 1))
 
 
-def _signature_runs(assembled: AssembledShader, function: Function, end: int) -> None:
-    """Copy source[function.start:end], writing vec4 for `color` in the signature."""
+def _function_runs(assembled: AssembledShader, function: Function) -> None:
+    """Copy a function verbatim but for two rewrites, each mapped to its source position:
+    `color` in the signature becomes vec4, and `material.NAME` of a converted member
+    becomes the private global holding it."""
     source = assembled.shader.source.text
-    type_offsets = [function.return_type_offset] + [p.type_offset for p in function.parameters]
+    rewrites: list[tuple[int, int, str]] = [
+        (o, o + len("color"), "vec4")
+        for o in [function.return_type_offset] + [p.type_offset for p in function.parameters]
+        if source.startswith("color", o)
+    ]
+    converted = {m.name: converted_name(m) for m in _converted(assembled)}
+    if converted:
+        body = source[function.body_offset : function.end]
+        for match in _MATERIAL_MEMBER.finditer(body):
+            if match[1] in converted:
+                start = function.body_offset + match.start()
+                rewrites.append((start, function.body_offset + match.end(), converted[match[1]]))
     position = function.start
-    for offset in sorted(o for o in type_offsets if source.startswith("color", o)):
-        assembled._append(source[position:offset], Origin("shlb", position))
-        assembled._append("vec4", Origin("point", offset))
-        position = offset + len("color")
-    assembled._append(source[position:end], Origin("shlb", position))
+    for start, end, replacement in sorted(rewrites):
+        assembled._append(source[position:start], Origin("shlb", position))
+        assembled._append(replacement, Origin("point", start))
+        position = end
+    assembled._append(source[position : function.end], Origin("shlb", position))
+
+
+def _definition_order(shader: Shader) -> list[Function]:
+    """Functions with every callee before its callers: naga's GLSL frontend does not
+    resolve forward declarations, and Method blocks may come in any order."""
+    by_name = {f.name: f for f in shader.functions}
+    text = shader.source.text
+    ordered: list[Function] = []
+    visiting: set[str] = set()
+
+    def visit(function: Function) -> None:
+        if function in ordered or function.name in visiting:
+            return  # done, or recursion (which GLSL forbids; naga will say so)
+        visiting.add(function.name)
+        for call in _CALL.finditer(text, function.body_offset, function.end):
+            if call[1] in by_name and call[1] != function.name:
+                visit(by_name[call[1]])
+        visiting.discard(function.name)
+        ordered.append(function)
+
+    for function in shader.functions:
+        visit(function)
+    return ordered
 
 
 def _insert_methods(assembled: AssembledShader) -> None:
-    functions = assembled.shader.functions
-    # Prototypes first, so that a Method block may call a function defined after it.
-    for function in functions:
-        _signature_runs(assembled, function, function.body_offset)
-        assembled._append(";\n", Origin("point", function.body_offset))
-    for function in functions:
-        assembled._append("\n", Origin("point", function.start))
-        _signature_runs(assembled, function, function.end)
-        assembled._append("\n", Origin("point", function.end))
+    for function in _definition_order(assembled.shader):
+        _function_runs(assembled, function)
+        assembled._append("\n\n", Origin("point", function.end))
 
 
 def _insert_load(assembled: AssembledShader) -> None:
-    if assembled.layout.members:
+    if _converted(assembled):
         assembled._append("    wgshlb_loadMaterial();\n",
                           Origin("template", template="fragment.glsl"))
 

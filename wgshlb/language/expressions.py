@@ -106,7 +106,7 @@ def _binary(expr: Binary, left: Value, right: Value) -> Value:
     ints = left.kind == right.kind == "int"
     a = left.components * size if n == 1 else left.components
     b = right.components * size if m == 1 else right.components
-    result = tuple(_arithmetic(expr.op, x, y, ints, expr.offset) for x, y in zip(a, b))
+    result = tuple(_arithmetic(expr.op, x, y, ints, expr.offset) for x, y in zip(a, b, strict=True))
     return Value(result, "int" if ints else "float")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import string
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -62,6 +63,8 @@ _TERMINAL_WORDS = {
 
 
 _MAX_SYNTAX_ERRORS = 20
+# Characters a token outside method bodies can begin with.
+_TOKEN_STARTS = frozenset("{}()[],+-*/%._" + string.ascii_letters + string.digits)
 _COMMENT = re.compile(r"//[^\n]*|/\*(?:.|\n)*?\*/")
 
 
@@ -90,19 +93,17 @@ def _found(token: Token) -> str:
 
 
 def _syntax_diagnostic(source: SourceFile, error: UnexpectedInput) -> Diagnostic:
-    if isinstance(error, UnexpectedCharacters):
-        char = source.text[error.pos_in_stream]
-        if source.text.startswith("/*", error.pos_in_stream):
-            message = "unterminated comment: '/*' has no matching '*/'"
-        else:
-            message = f"unexpected character '{char}'"
-        return at(source, error.pos_in_stream, message)
     token = getattr(error, "token", None)
-    if isinstance(error, UnexpectedEOF) or token is None or token.type == "$END":
+    if isinstance(error, UnexpectedEOF) or (token is not None and token.type == "$END"):
         return _end_of_file_diagnostic(source)
+    offset = error.pos_in_stream if token is None else token.start_pos
+    if source.text.startswith("/*", offset):
+        return at(source, offset, "unterminated comment: '/*' has no matching '*/'")
+    char = source.text[offset]
+    if isinstance(error, UnexpectedCharacters) or char not in _TOKEN_STARTS:
+        return at(source, offset, f"unexpected character '{char}'")
     assert isinstance(error, UnexpectedToken)
-    message = f"expected {_expected(error.expected)}, found {_found(token)}"
-    return at(source, token.start_pos, message)
+    return at(source, offset, f"expected {_expected(error.expected)}, found {_found(token)}")
 
 
 def _end_of_file_diagnostic(source: SourceFile) -> Diagnostic:

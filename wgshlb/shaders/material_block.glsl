@@ -1,15 +1,13 @@
-// The material (group 1), one buffer per Material. naga refuses bool and two-row
-// matrices in uniform blocks, so the block stores them as uint and vec4 columns and
-// wgshlb_loadMaterial() rebuilds the values the method code sees in `material`.
+// The material (group 1), one buffer per Material, read directly as `material`.
+// naga refuses bool and two-row matrices in uniform blocks (and two-row matrices in any
+// struct), so the block stores those as uint and vec4 columns; wgshlb_loadMaterial()
+// rebuilds them into the private globals below, and `material.NAME` in method code
+// is rewritten to them.
 layout(set = 1, binding = 0) uniform MaterialBlock {
 $block_members
-} materialBlock;
+} material;
 
-struct Material {
-$struct_members
-};
-
-Material material;
+$converted_globals
 
 void wgshlb_loadMaterial() {
 $loads

@@ -1,0 +1,195 @@
+"""glslang as an oracle for block layouts: what offsets and strides does it decorate?
+
+Blocks are declared in a GLSL 450 fragment shader, compiled to Vulkan SPIR-V with
+`glslangValidator -V` and disassembled with `spirv-dis`; the `Offset`, `MatrixStride` and
+`ArrayStride` decorations are read back per member. Many blocks, of any rules, go into one
+shader so a whole batch costs one compile:
+
+- std140: `layout(std140, set = 0, binding = N) uniform BN { ... } bN;`
+- std430: `layout(std430, set = 0, binding = N) readonly buffer BN { ... } bN;`
+- scalar: `layout(scalar, set = 0, binding = N) uniform BN { ... } bN;` under
+  `#extension GL_EXT_scalar_block_layout : require`; glslangValidator needs nothing more
+  (`--scalar-block-layout` is a spirv-val option, for validating the result).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+RULES = ("std140", "std430", "scalar")
+
+# (glsl_type, name, array_length); array_length 0 means not an array.
+Member = tuple[str, str, int]
+
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_VECTOR = re.compile(r"[iub]?vec[234]")
+_MATRIX = re.compile(r"mat[234](x[234])?")
+_SCALARS = ("float", "int", "uint", "bool")
+
+_NAME = re.compile(r'\s*OpName (%\d+) "([^"]*)"')
+_MEMBER_DECORATE = re.compile(r"\s*OpMemberDecorate (%\d+) (\d+) (Offset|MatrixStride) (\d+)")
+_ARRAY_STRIDE = re.compile(r"\s*OpDecorate (%\d+) ArrayStride (\d+)")
+_STRUCT = re.compile(r"\s*(%\d+) = OpTypeStruct((?: %\d+)*)")
+
+
+class GlslangError(RuntimeError):
+    """glslangValidator or spirv-dis refused the generated shader."""
+
+
+@dataclass(frozen=True)
+class GlslangMember:
+    """One block member as glslang decorates it."""
+
+    offset: int
+    array_stride: int  # 0 when not an array
+    matrix_stride: int  # 0 when not a matrix (or an array of them)
+
+
+def missing_tools() -> str | None:
+    """Why the oracle cannot run here, or None when it can."""
+    if shutil.which("glslangValidator") is None:
+        return "glslangValidator not found: install glslang-tools"
+    if shutil.which("spirv-dis") is None:
+        return "spirv-dis not found: install spirv-tools"
+    return None
+
+
+def _check_member(glsl_type: str, name: str, array_length: int) -> None:
+    known = glsl_type in _SCALARS or _VECTOR.fullmatch(glsl_type) or _MATRIX.fullmatch(glsl_type)
+    if not known:
+        raise ValueError(f"unsupported GLSL type '{glsl_type}'")
+    if not _IDENTIFIER.fullmatch(name):
+        raise ValueError(f"member name '{name}' is not an identifier")
+    if array_length < 0:
+        raise ValueError(f"negative array length {array_length} for '{name}'")
+
+
+def _read_expression(instance: str, member: Member) -> str:
+    """A float expression reading (one component of) `member`, so the block is used."""
+    glsl_type, name, array_length = member
+    expr = f"{instance}.{name}" + ("[0]" if array_length else "")
+    if _MATRIX.fullmatch(glsl_type):
+        expr += "[0][0]"
+    elif _VECTOR.fullmatch(glsl_type):
+        expr += ".x"
+    return f"float({expr})"
+
+
+def shader_source(blocks: Sequence[tuple[Sequence[Member], str]]) -> str:
+    """The fragment shader declaring block `Bi` (instance `bi`) for each (members, rules)."""
+    lines = ["#version 450"]
+    if any(rules == "scalar" for _, rules in blocks):
+        lines.append("#extension GL_EXT_scalar_block_layout : require")
+    lines.append("layout(location = 0) out vec4 out_color;")
+    reads: list[str] = []
+    for index, (members, rules) in enumerate(blocks):
+        if rules not in RULES:
+            raise ValueError(f"unknown rules '{rules}'; choose one of {', '.join(RULES)}")
+        if not members:
+            raise ValueError(f"block {index} has no members")
+        names = [name for _, name, _ in members]
+        if len(set(names)) != len(names):
+            raise ValueError(f"block {index} has duplicate member names: {names}")
+        storage = "readonly buffer" if rules == "std430" else "uniform"
+        lines.append(f"layout({rules}, set = 0, binding = {index}) {storage} B{index} {{")
+        for glsl_type, name, array_length in members:
+            _check_member(glsl_type, name, array_length)
+            suffix = f"[{array_length}]" if array_length else ""
+            lines.append(f"    {glsl_type} {name}{suffix};")
+        lines.append(f"}} b{index};")
+        reads.append(_read_expression(f"b{index}", members[0]))
+    lines.append("void main() {")
+    lines.append("    float total = 0.0;")
+    lines.extend(f"    total += {read};" for read in reads)
+    lines.append("    out_color = vec4(total);")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _run(command: list[str], what: str) -> str:
+    result = subprocess.run(command, capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        raise GlslangError(f"{what} failed ({result.returncode}):\n{result.stdout}{result.stderr}")
+    return result.stdout
+
+
+def compile_to_disassembly(source: str) -> str:
+    """`spirv-dis --raw-id` of the Vulkan SPIR-V glslang makes of a fragment shader."""
+    with tempfile.TemporaryDirectory(prefix="glslang-oracle-") as folder:
+        frag = Path(folder) / "blocks.frag"
+        spv = Path(folder) / "blocks.spv"
+        frag.write_text(source)
+        try:
+            _run(["glslangValidator", "-V", "-S", "frag", str(frag), "-o", str(spv)],
+                 "glslangValidator")
+        except GlslangError as error:
+            raise GlslangError(f"{error}\n--- shader ---\n{source}") from None
+        return _run(["spirv-dis", "--raw-id", str(spv)], "spirv-dis")
+
+
+def parse_disassembly(
+    disassembly: str, blocks: Sequence[tuple[Sequence[Member], str]]
+) -> list[dict[str, GlslangMember]]:
+    """Per block `Bi`, its members' decorations, keyed by member name."""
+    struct_ids: dict[str, str] = {}  # block name -> result id
+    member_names: dict[str, dict[int, str]] = {}
+    member_decorations: dict[tuple[str, int], dict[str, int]] = {}
+    array_strides: dict[str, int] = {}
+    struct_members: dict[str, list[str]] = {}
+    for line in disassembly.splitlines():
+        if match := _NAME.match(line):
+            struct_ids.setdefault(match[2], match[1])
+        elif line.lstrip().startswith("OpMemberName"):
+            parts = line.split()
+            member_names.setdefault(parts[1], {})[int(parts[2])] = parts[3].strip('"')
+        elif match := _MEMBER_DECORATE.match(line):
+            key = (match[1], int(match[2]))
+            member_decorations.setdefault(key, {})[match[3]] = int(match[4])
+        elif match := _ARRAY_STRIDE.match(line):
+            array_strides[match[1]] = int(match[2])
+        elif match := _STRUCT.match(line):
+            struct_members[match[1]] = match[2].split()
+
+    layouts: list[dict[str, GlslangMember]] = []
+    for index, (members, _) in enumerate(blocks):
+        struct = struct_ids.get(f"B{index}")
+        if struct is None or struct not in struct_members:
+            raise GlslangError(f"block B{index} is missing from the SPIR-V")
+        names = member_names.get(struct, {})
+        types = struct_members[struct]
+        layout: dict[str, GlslangMember] = {}
+        for position, member_type in enumerate(types):
+            decorations = member_decorations.get((struct, position), {})
+            if "Offset" not in decorations:
+                raise GlslangError(f"B{index} member {position} has no Offset")
+            layout[names.get(position, str(position))] = GlslangMember(
+                offset=decorations["Offset"],
+                array_stride=array_strides.get(member_type, 0),
+                matrix_stride=decorations.get("MatrixStride", 0),
+            )
+        expected = [name for _, name, _ in members]
+        if list(layout) != expected:
+            raise GlslangError(f"B{index} has members {list(layout)}, expected {expected}")
+        layouts.append(layout)
+    return layouts
+
+
+def glslang_layouts(
+    blocks: Sequence[tuple[Sequence[Member], str]],
+) -> list[dict[str, GlslangMember]]:
+    """glslang's layout of each (members, rules) block, all compiled in one shader."""
+    if not blocks:
+        return []
+    source = shader_source(blocks)
+    return parse_disassembly(compile_to_disassembly(source), blocks)
+
+
+def glslang_layout(members: Sequence[Member], rules: str) -> dict[str, GlslangMember]:
+    """glslang's offset, array stride and matrix stride for each member of one block."""
+    return glslang_layouts([(members, rules)])[0]

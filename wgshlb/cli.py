@@ -1,0 +1,183 @@
+"""The `wgshlb` command line: check, layout, glsl."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from wgshlb.diagnostics import Diagnostic
+from wgshlb.glsl.assemble import assemble_fragment
+from wgshlb.glsl.compile import CompilerUnavailable, IsolatedCompiler
+from wgshlb.language.library import load_library, parse_source, read_source
+from wgshlb.language.model import Shader
+from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
+
+DEFAULT_SHADERS = Path("assets/shaders")
+
+
+class UsageError(Exception):
+    pass
+
+
+def _print_diagnostics(diagnostics: list[Diagnostic]) -> None:
+    for diagnostic in diagnostics:
+        print(diagnostic.format(), file=sys.stderr)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    library = load_library(args.paths or [DEFAULT_SHADERS])
+    diagnostics = list(library.diagnostics)
+    if library.shaders:
+        with IsolatedCompiler() as compiler:
+            for shader in library.shaders.values():
+                diagnostics += compiler.compile(assemble_fragment(shader))
+    _print_diagnostics(diagnostics)
+    errors = len(diagnostics)
+    print(f"checked {len(library.files)} file(s), {len(library.shaders)} shader(s): "
+          f"{errors} error(s)")
+    return 1 if errors else 0
+
+
+def _file_shaders(path: Path, name: str | None) -> list[Shader] | int:
+    """The shaders of one file (or the one named), or the exit code after errors."""
+    source = read_source(path)
+    if isinstance(source, Diagnostic):
+        _print_diagnostics([source])
+        return 1
+    shaders, diagnostics = parse_source(source)
+    _print_diagnostics(diagnostics)
+    if diagnostics:
+        return 1
+    if name is None:
+        return shaders
+    chosen = [s for s in shaders if s.name == name]
+    if not chosen:
+        names = ", ".join(s.name for s in shaders) or "none"
+        raise UsageError(f"{path} has no shader named '{name}' (it has: {names})")
+    return chosen
+
+
+def _default_json(member: MemberLayout) -> list[float | int]:
+    return list(member.prop.default)
+
+
+def _range_json(member: MemberLayout) -> list[float | str] | None:
+    prop_range = member.prop.range
+    return None if prop_range is None else [prop_range.min.as_json(), prop_range.max.as_json()]
+
+
+def _layout_json(shader: Shader, layout: BlockLayout) -> dict:
+    return {
+        "name": shader.name,
+        "rules": layout.rules,
+        "size": layout.size,
+        "members": [
+            {
+                "name": m.name, "type": m.type.shlb, "glsl_type": m.glsl_type,
+                "offset": m.offset, "size": m.size, "align": m.align,
+                "array_stride": m.array_stride, "matrix_stride": m.matrix_stride,
+                "default": _default_json(m), "range": _range_json(m),
+            }
+            for m in layout.members
+        ],
+    }
+
+
+def _format_number(value: float | int | str) -> str:
+    return value if isinstance(value, str) else f"{value:g}"
+
+
+def _layout_table(shader: Shader, layout: BlockLayout) -> str:
+    header = ("name", "type", "glsl type", "offset", "size", "align", "array stride",
+              "matrix stride", "default", "range")
+    rows = [header]
+    for m in layout.members:
+        prop_range = _range_json(m)
+        rows.append((
+            m.name, m.type.shlb, m.glsl_type, str(m.offset), str(m.size), str(m.align),
+            str(m.array_stride or "-"), str(m.matrix_stride or "-"),
+            " ".join(_format_number(v) for v in _default_json(m)),
+            "-" if prop_range is None else " .. ".join(_format_number(v) for v in prop_range),
+        ))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    lines = [f"Shader {shader.name} ({layout.rules}): material block of {layout.size} bytes"]
+    lines += ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip() for row in rows]
+    return "\n".join(lines)
+
+
+def cmd_layout(args: argparse.Namespace) -> int:
+    shaders = _file_shaders(args.file, args.shader)
+    if isinstance(shaders, int):
+        return shaders
+    layouts = [(s, layout_block(s.properties, args.rules)) for s in shaders]
+    if args.json:
+        print(json.dumps({"shaders": [_layout_json(s, lay) for s, lay in layouts]}, indent=2))
+    else:
+        print("\n\n".join(_layout_table(s, lay) for s, lay in layouts))
+    return 0
+
+
+def cmd_glsl(args: argparse.Namespace) -> int:
+    shaders = _file_shaders(args.file, args.shader)
+    if isinstance(shaders, int):
+        return shaders
+    texts = [assemble_fragment(s).glsl for s in shaders]
+    if len(texts) == 1:
+        sys.stdout.write(texts[0])
+    else:
+        for shader, text in zip(shaders, texts, strict=True):
+            sys.stdout.write(f"// ---- Shader {shader.name} ----\n{text}\n")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="wgshlb", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    check = commands.add_parser("check", help="parse, lay out and compile shaders")
+    check.add_argument("paths", nargs="*", type=Path,
+                       help=f".shlb files or folders (default: {DEFAULT_SHADERS})")
+    check.set_defaults(run=cmd_check)
+
+    layout = commands.add_parser("layout", help="print a shader's material block layout")
+    layout.add_argument("file", type=Path)
+    layout.add_argument("--shader", help="only this shader of the file")
+    layout.add_argument("--rules", choices=RULES, default="std140")
+    layout.add_argument("--json", action="store_true", help="machine-readable output")
+    layout.set_defaults(run=cmd_layout)
+
+    glsl = commands.add_parser("glsl", help="print a shader's assembled GLSL")
+    glsl.add_argument("file", type=Path)
+    glsl.add_argument("--shader", help="only this shader of the file")
+    glsl.set_defaults(run=cmd_glsl)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    run: Callable[[argparse.Namespace], int] = args.run
+    try:
+        return run(args)
+    except UsageError as error:
+        parser.error(str(error))  # exits 2
+    except CompilerUnavailable as error:
+        print(f"wgshlb: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:  # the reader went away (`| head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except Exception as error:  # a bug of wgshlb's: one clear line, never a traceback
+        print(f"wgshlb: internal error: {type(error).__name__}: {error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
