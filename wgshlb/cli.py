@@ -105,7 +105,8 @@ def _layout_table(shader: Shader, layout: BlockLayout) -> str:
         ))
     widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
     lines = [f"Shader {shader.name} ({layout.rules}): material block of {layout.size} bytes"]
-    lines += ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip() for row in rows]
+    for row in rows:
+        lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
     return "\n".join(lines)
 
 
