@@ -119,8 +119,18 @@ def _run(command: list[str], what: str) -> str:
     return result.stdout
 
 
+_compiles = 0
+
+
+def compile_count() -> int:
+    """How many shaders this module has compiled so far."""
+    return _compiles
+
+
 def compile_to_disassembly(source: str) -> str:
     """`spirv-dis --raw-id` of the Vulkan SPIR-V glslang makes of a fragment shader."""
+    global _compiles
+    _compiles += 1
     with tempfile.TemporaryDirectory(prefix="glslang-oracle-") as folder:
         frag = Path(folder) / "blocks.frag"
         spv = Path(folder) / "blocks.spv"
@@ -180,14 +190,29 @@ def parse_disassembly(
     return layouts
 
 
+_BlockKey = tuple[tuple[Member, ...], str]
+_CACHE: dict[_BlockKey, dict[str, GlslangMember]] = {}
+_CACHE_LIMIT = 200_000
+
+
 def glslang_layouts(
     blocks: Sequence[tuple[Sequence[Member], str]],
 ) -> list[dict[str, GlslangMember]]:
-    """glslang's layout of each (members, rules) block, all compiled in one shader."""
-    if not blocks:
-        return []
-    source = shader_source(blocks)
-    return parse_disassembly(compile_to_disassembly(source), blocks)
+    """glslang's layout of each (members, rules) block.
+
+    The blocks not seen before are compiled together in one shader; results are cached,
+    so checking a batch again with one block changed compiles only that block.
+    """
+    keys = [(tuple(members), rules) for members, rules in blocks]
+    new = list(dict.fromkeys(key for key in keys if key not in _CACHE))
+    if new:
+        if len(_CACHE) + len(new) > _CACHE_LIMIT:
+            _CACHE.clear()
+        source = shader_source(new)
+        for key, layout in zip(new, parse_disassembly(compile_to_disassembly(source), new),
+                               strict=True):
+            _CACHE[key] = layout
+    return [dict(_CACHE[key]) for key in keys]
 
 
 def glslang_layout(members: Sequence[Member], rules: str) -> dict[str, GlslangMember]:

@@ -17,8 +17,14 @@ from collections import Counter
 from collections.abc import Iterator, Sequence
 
 import pytest
-from glslang_oracle import GlslangMember, Member, glslang_layouts, missing_tools
-from hypothesis import HealthCheck, given, settings
+from glslang_oracle import (
+    GlslangMember,
+    Member,
+    compile_count,
+    glslang_layouts,
+    missing_tools,
+)
+from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
 from wgshlb.diagnostics import SourceFile
@@ -35,8 +41,8 @@ SHLB_TYPES = (
 USER_GLSL = {"color": "vec4"}  # the GLSL type a .shlb type is to the shader author
 SENTINEL = "sentinel_end"
 LISTS_PER_EXAMPLE = 50
-EXAMPLES = 45
-MIN_LISTS_PER_RULE = 2000
+EXAMPLES = 50
+MIN_DISTINCT_LISTS = 2000  # each checked under every rule
 _DECLARED = re.compile(r"(\w+)(?:\[(\d+)\])?")
 
 # A property list: (shlb type, array length or 0) per property p0, p1, ...
@@ -44,7 +50,7 @@ PropertyList = Sequence[tuple[str, int]]
 
 
 @pytest.fixture
-def glslang() -> None:
+def glslang_tools() -> None:
     """Skip, saying why, where glslangValidator or spirv-dis is not installed."""
     reason = missing_tools()
     if reason is not None:
@@ -72,11 +78,24 @@ def shlb_source(lists: Sequence[PropertyList]) -> str:
     return "\n".join(shaders)
 
 
+_PARSED: dict[tuple[tuple[str, int], ...], list[Property]] = {}
+
+
 def parse_properties(lists: Sequence[PropertyList]) -> list[list[Property]]:
-    shaders, diagnostics = parse_source(SourceFile("layout_cases.shlb", shlb_source(lists)))
-    assert not diagnostics, [str(d) for d in diagnostics]
-    assert len(shaders) == len(lists)
-    return [list(shader.properties) for shader in shaders]
+    """wgshlb's parsed properties of each list.
+
+    The lists not seen before are parsed together, as the shaders of one file; results are
+    cached, so `minimize` re-parses only the lists it makes.
+    """
+    keys = [tuple(props) for props in lists]
+    new = list(dict.fromkeys(key for key in keys if key not in _PARSED))
+    if new:
+        shaders, diagnostics = parse_source(SourceFile("layout_cases.shlb", shlb_source(new)))
+        assert not diagnostics, [str(d) for d in diagnostics]
+        assert len(shaders) == len(new)
+        for key, shader in zip(new, shaders, strict=True):
+            _PARSED[key] = list(shader.properties)
+    return [_PARSED[key] for key in keys]
 
 
 def user_members(props: PropertyList) -> list[Member]:
@@ -141,35 +160,101 @@ def declared_mismatches(layout: BlockLayout, glslang: dict[str, GlslangMember]) 
                f"{_end(layout)} for wgshlb")
 
 
+Check = tuple[str, BlockLayout, list[Member]]  # kind ("user", "declared"), layout, block
+
+
+def checks_for(props: PropertyList, parsed: list[Property], rules: str) -> list[Check]:
+    """The glslang blocks to compare one list's layout under `rules` with."""
+    layout = layout_block(parsed, rules)
+    user = user_members(props)
+    declared = declared_members(layout)
+    checks: list[Check] = [("user", layout, user)]
+    if declared != user:
+        checks.append(("declared", layout, declared))
+    return checks
+
+
+def mismatches(kind: str, layout: BlockLayout, glslang: dict[str, GlslangMember]) -> list[str]:
+    compare = layout_mismatches if kind == "user" else declared_mismatches
+    return list(compare(layout, glslang))
+
+
+def list_mismatches(props: PropertyList, rules: str) -> list[str]:
+    """Every difference from glslang of one list laid out under `rules`."""
+    checks = checks_for(props, parse_properties([props])[0], rules)
+    results = glslang_layouts([(block, rules) for _, _, block in checks])
+    return [
+        problem
+        for (kind, layout, _), glslang in zip(checks, results, strict=True)
+        for problem in mismatches(kind, layout, glslang)
+    ]
+
+
+def simpler_lists(props: PropertyList) -> Iterator[list[tuple[str, int]]]:
+    """Lists one step simpler: a property fewer, not an array, shorter, or a float."""
+    current = list(props)
+    if len(current) > 1:
+        for index in range(len(current)):
+            yield current[:index] + current[index + 1:]
+    for index, (shlb_type, length) in enumerate(current):
+        options = [(shlb_type, 0)] if length else []
+        options += [(shlb_type, 1)] if length > 1 else []
+        options += [("float", length)] if shlb_type != "float" else []
+        for option in options:
+            yield [*current[:index], option, *current[index + 1:]]
+
+
+def minimize(props: PropertyList, rules: str, budget: int = 2000) -> list[tuple[str, int]]:
+    """A greedily smallest list still laid out differently from glslang under `rules`."""
+    current = list(props)
+    improved = True
+    while improved and budget > 0:
+        improved = False
+        for candidate in simpler_lists(current):
+            budget -= 1
+            if list_mismatches(candidate, rules):
+                current, improved = candidate, True
+                break
+            if budget <= 0:
+                break
+    return current
+
+
 def check_lists(lists: Sequence[PropertyList], stats: Counter[str]) -> None:
-    """Lay out every list under every rule and compare all of them to one glslang compile."""
+    """Lay out every list under every rule and compare all of them to one glslang compile.
+
+    On a difference, the failure names the smallest failing list `minimize` finds.
+    """
     properties = parse_properties(lists)
-    blocks: list[tuple[Sequence[Member], str]] = []
-    checks: list[tuple[str, BlockLayout, PropertyList, str]] = []  # kind, layout, list, rules
-    for props, parsed in zip(lists, properties, strict=True):
-        for rules in RULES:
-            layout = layout_block(parsed, rules)
-            user = user_members(props)
-            blocks.append((user, rules))
-            checks.append(("user", layout, props, rules))
-            declared = declared_members(layout)
-            if declared != user:
-                blocks.append((declared, rules))
-                checks.append(("declared", layout, props, rules))
-    failures: list[str] = []
-    for (kind, layout, props, rules), glslang in zip(
-        checks, glslang_layouts(blocks), strict=True
-    ):
-        compare = layout_mismatches if kind == "user" else declared_mismatches
-        problems = list(compare(layout, glslang))
+    checks: list[tuple[PropertyList, str, Check]] = [
+        (props, rules, check)
+        for props, parsed in zip(lists, properties, strict=True)
+        for rules in RULES
+        for check in checks_for(props, parsed, rules)
+    ]
+    results = glslang_layouts([(block, rules) for _, rules, (_, _, block) in checks])
+    failures: list[tuple[PropertyList, str, str, list[str]]] = []
+    for (props, rules, (kind, layout, _)), glslang in zip(checks, results, strict=True):
+        problems = mismatches(kind, layout, glslang)
         if problems:
-            failures.append(f"{rules} {kind} block {list(props)}:\n    " + "\n    ".join(problems))
+            failures.append((props, rules, kind, problems))
         stats[f"{rules} {kind} blocks"] += 1
         if kind == "user":
             stats[f"{rules} lists"] += 1
             stats[f"{rules} members"] += len(props)
-    stats["glslang compiles"] += 1
-    assert not failures, "wgshlb layout differs from glslang:\n" + "\n".join(failures)
+    if failures:
+        props, rules, _, _ = failures[0]
+        smallest = minimize(props, rules)
+        lines = [
+            f"wgshlb layout differs from glslang in {len(failures)} block(s).",
+            f"Smallest failing {rules} list found: {smallest}",
+            *(f"    {problem}" for problem in list_mismatches(smallest, rules)),
+            "First failures as generated:",
+        ]
+        for props, rules, kind, problems in failures[:3]:
+            lines.append(f"  {rules} {kind} block of {list(props)}:")
+            lines += [f"    {problem}" for problem in problems]
+        pytest.fail("\n".join(lines), pytrace=False)
 
 
 def report(title: str, stats: Counter[str]) -> None:
@@ -178,7 +263,7 @@ def report(title: str, stats: Counter[str]) -> None:
         print(f"  {key}: {stats[key]}")
 
 
-def test_every_type_scalar_and_array_matches_glslang(glslang: None) -> None:
+def test_every_type_scalar_and_array_matches_glslang(glslang_tools: None) -> None:
     props: list[tuple[str, int]] = []
     for shlb_type in SHLB_TYPES:
         # A float after each member shows where glslang lets the next member start.
@@ -187,7 +272,9 @@ def test_every_type_scalar_and_array_matches_glslang(glslang: None) -> None:
     for shlb_type in SHLB_TYPES:
         props += [("vec3", 0), (shlb_type, 2), ("float", 1), (shlb_type, 0), ("bool", 0)]
     stats: Counter[str] = Counter()
+    compiles = compile_count()
     check_lists([props, list(reversed(props))], stats)
+    stats["glslang compiles"] = compile_count() - compiles
     report("glslang layout, every type", stats)
 
 
@@ -199,25 +286,33 @@ PROPERTY_CHOICES = [(t, 0) for t in SHLB_TYPES] * 5 + [
 
 @st.composite
 def property_lists(draw: st.DrawFn) -> list[tuple[str, int]]:
-    count = draw(st.integers(1, 40))
+    # Uniform lengths: st.integers favours small and boundary values, so lists repeat.
+    count = draw(st.sampled_from(range(1, 41)))
     member = st.sampled_from(PROPERTY_CHOICES)
     return draw(st.lists(member, min_size=count, max_size=count))
 
 
-def test_random_property_lists_match_glslang(glslang: None) -> None:
+def test_random_property_lists_match_glslang(glslang_tools: None) -> None:
     stats: Counter[str] = Counter()
+    distinct: set[tuple[tuple[str, int], ...]] = set()
 
+    # No shrinking: hypothesis takes minutes to shrink a batch of 50 lists, one compile a
+    # step; check_lists minimizes the failing list itself, in about a second.
     @settings(
         max_examples=EXAMPLES,
         deadline=None,
         database=None,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+        phases=(Phase.explicit, Phase.generate),
     )
-    @given(st.lists(property_lists(), min_size=LISTS_PER_EXAMPLE, max_size=LISTS_PER_EXAMPLE))
+    @given(st.lists(property_lists(), min_size=LISTS_PER_EXAMPLE, max_size=LISTS_PER_EXAMPLE,
+                    unique_by=tuple))
     def check_batch(lists: list[list[tuple[str, int]]]) -> None:
         check_lists(lists, stats)
+        distinct.update(tuple(props) for props in lists)
 
+    compiles = compile_count()
     check_batch()
+    stats["glslang compiles"] = compile_count() - compiles
+    stats["distinct lists, each checked under every rule"] = len(distinct)
     report("glslang layout, random property lists", stats)
-    for rules in RULES:
-        assert stats[f"{rules} lists"] >= MIN_LISTS_PER_RULE, stats
+    assert len(distinct) >= MIN_DISTINCT_LISTS, stats
