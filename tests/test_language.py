@@ -223,6 +223,13 @@ def test_duplicate_shader_names_across_the_library(tmp_path: Path) -> None:
     assert "duplicate shader name 'Same'" in diagnostic.message
 
 
+def test_duplicate_shader_name_after_an_invalid_shader_in_one_file() -> None:
+    text = "Shader Same {\n  Property { vec5 v }\n  " + MAIN + "\n}\nShader Same { " + MAIN + " }\n"
+    _, diagnostics = parse_text(text)
+    assert [(d.line, d.col) for d in diagnostics] == [(2, 14), (5, 1)]
+    assert "duplicate shader name 'Same' (first defined at case.shlb:1:1)" in diagnostics[1].message
+
+
 def test_file_that_is_not_utf8(tmp_path: Path) -> None:
     path = tmp_path / "latin1.shlb"
     path.write_bytes(b"Shader A {\n  // caf\xe9\n  " + MAIN.encode() + b"\n}\n")

@@ -38,11 +38,24 @@ def read_source(path: Path) -> SourceFile | Diagnostic:
         )
 
 
-def parse_source(source: SourceFile) -> tuple[list[Shader], list[Diagnostic]]:
-    """Parse and check every shader of one file."""
+def parse_source(
+    source: SourceFile, declared: dict[str, str] | None = None
+) -> tuple[list[Shader], list[Diagnostic]]:
+    """Parse and check every shader of one file.
+
+    `declared` maps the shader names met so far (in earlier files too) to where they
+    were declared; a name seen again is an error even where the first shader had errors.
+    """
+    declared = {} if declared is None else declared
     decls, diagnostics = parse(source)
     shaders: list[Shader] = []
     for decl in decls:
+        if decl.name in declared:
+            diagnostics.append(at(source, decl.offset, f"duplicate shader name '{decl.name}' "
+                                                       f"(first defined at {declared[decl.name]})"))
+            continue
+        line, col = source.position(decl.offset)
+        declared[decl.name] = f"{source.path}:{line}:{col}"
         shader, errors = check_shader(source, decl)
         diagnostics += errors
         if shader is not None:
@@ -68,22 +81,13 @@ def load_library(paths: list[Path]) -> Library:
     """Load shaders from files and folders; shader names must be unique across them."""
     files, diagnostics = shlb_files(paths)
     library = Library(diagnostics=diagnostics, files=[str(f) for f in files])
+    declared: dict[str, str] = {}
     for path in files:
         source = read_source(path)
         if isinstance(source, Diagnostic):
             library.diagnostics.append(source)
             continue
-        shaders, errors = parse_source(source)
+        shaders, errors = parse_source(source, declared)
         library.diagnostics += errors
-        for shader in shaders:
-            first = library.shaders.get(shader.name)
-            if first is not None:
-                line, col = first.source.position(first.offset)
-                library.diagnostics.append(at(
-                    source, shader.offset,
-                    f"duplicate shader name '{shader.name}' "
-                    f"(first defined at {first.source.path}:{line}:{col})",
-                ))
-                continue
-            library.shaders[shader.name] = shader
+        library.shaders.update((shader.name, shader) for shader in shaders)
     return library
