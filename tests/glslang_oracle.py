@@ -32,10 +32,14 @@ _VECTOR = re.compile(r"[iub]?vec[234]")
 _MATRIX = re.compile(r"mat[234](x[234])?")
 _SCALARS = ("float", "int", "uint", "bool")
 
-_NAME = re.compile(r'\s*OpName (%\d+) "([^"]*)"')
-_MEMBER_DECORATE = re.compile(r"\s*OpMemberDecorate (%\d+) (\d+) (Offset|MatrixStride) (\d+)")
-_ARRAY_STRIDE = re.compile(r"\s*OpDecorate (%\d+) ArrayStride (\d+)")
-_STRUCT = re.compile(r"\s*(%\d+) = OpTypeStruct((?: %\d+)*)")
+# Lines of `spirv-dis --raw-id` output, found in the whole text at once (fast).
+_NAME = re.compile(r'OpName (%\d+) "([^"]*)"$', re.MULTILINE)
+_MEMBER_NAME = re.compile(r'OpMemberName (%\d+) (\d+) "([^"]*)"$', re.MULTILINE)
+_MEMBER_DECORATE = re.compile(
+    r"OpMemberDecorate (%\d+) (\d+) (Offset|MatrixStride) (\d+)$", re.MULTILINE
+)
+_ARRAY_STRIDE = re.compile(r"OpDecorate (%\d+) ArrayStride (\d+)$", re.MULTILINE)
+_STRUCT = re.compile(r"(%\d+) = OpTypeStruct((?: %\d+)*)$", re.MULTILINE)
 
 
 class GlslangError(RuntimeError):
@@ -148,23 +152,16 @@ def parse_disassembly(
 ) -> list[dict[str, GlslangMember]]:
     """Per block `Bi`, its members' decorations, keyed by member name."""
     struct_ids: dict[str, str] = {}  # block name -> result id
+    for match in _NAME.finditer(disassembly):
+        struct_ids.setdefault(match[2], match[1])
     member_names: dict[str, dict[int, str]] = {}
+    for match in _MEMBER_NAME.finditer(disassembly):
+        member_names.setdefault(match[1], {})[int(match[2])] = match[3]
     member_decorations: dict[tuple[str, int], dict[str, int]] = {}
-    array_strides: dict[str, int] = {}
-    struct_members: dict[str, list[str]] = {}
-    for line in disassembly.splitlines():
-        if match := _NAME.match(line):
-            struct_ids.setdefault(match[2], match[1])
-        elif line.lstrip().startswith("OpMemberName"):
-            parts = line.split()
-            member_names.setdefault(parts[1], {})[int(parts[2])] = parts[3].strip('"')
-        elif match := _MEMBER_DECORATE.match(line):
-            key = (match[1], int(match[2]))
-            member_decorations.setdefault(key, {})[match[3]] = int(match[4])
-        elif match := _ARRAY_STRIDE.match(line):
-            array_strides[match[1]] = int(match[2])
-        elif match := _STRUCT.match(line):
-            struct_members[match[1]] = match[2].split()
+    for match in _MEMBER_DECORATE.finditer(disassembly):
+        member_decorations.setdefault((match[1], int(match[2])), {})[match[3]] = int(match[4])
+    array_strides = {match[1]: int(match[2]) for match in _ARRAY_STRIDE.finditer(disassembly)}
+    struct_members = {match[1]: match[2].split() for match in _STRUCT.finditer(disassembly)}
 
     layouts: list[dict[str, GlslangMember]] = []
     for index, (members, _) in enumerate(blocks):
