@@ -1,9 +1,7 @@
 #!/usr/bin/env bash
-# Sets up what is missing, then checks the shipped shaders and prints their layouts.
+# Sets up what is missing, then renders the bundled demo scene offscreen.
 source "$(dirname "$0")/setup.sh"
 
-wgshlb check assets/shaders
-for shader in assets/shaders/*.shlb; do
-    echo
-    wgshlb layout "$shader"
-done
+mkdir -p out
+wgshlb render assets/scenes/demo.toml -o out/demo.png --stats
+echo "the picture is at $ROOT/out/demo.png"

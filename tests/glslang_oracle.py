@@ -147,39 +147,60 @@ def compile_to_disassembly(source: str) -> str:
         return _run(["spirv-dis", "--raw-id", str(spv)], "spirv-dis")
 
 
+@dataclass(frozen=True)
+class Disassembly:
+    """The names, decorations and struct types of one `spirv-dis --raw-id` text."""
+
+    struct_ids: dict[str, str]  # struct name -> result id
+    member_names: dict[str, dict[int, str]]
+    member_decorations: dict[tuple[str, int], dict[str, int]]
+    array_strides: dict[str, int]
+    struct_members: dict[str, list[str]]
+
+    @classmethod
+    def parse(cls, text: str) -> Disassembly:
+        struct_ids: dict[str, str] = {}
+        for match in _NAME.finditer(text):
+            struct_ids.setdefault(match[2], match[1])
+        member_names: dict[str, dict[int, str]] = {}
+        for match in _MEMBER_NAME.finditer(text):
+            member_names.setdefault(match[1], {})[int(match[2])] = match[3]
+        member_decorations: dict[tuple[str, int], dict[str, int]] = {}
+        for match in _MEMBER_DECORATE.finditer(text):
+            member_decorations.setdefault((match[1], int(match[2])), {})[match[3]] = int(match[4])
+        return cls(
+            struct_ids, member_names, member_decorations,
+            {match[1]: int(match[2]) for match in _ARRAY_STRIDE.finditer(text)},
+            {match[1]: match[2].split() for match in _STRUCT.finditer(text)},
+        )
+
+    def struct_layout(self, name: str) -> dict[str, GlslangMember]:
+        """Each member of struct or block `name`, by member name, in declaration order."""
+        struct = self.struct_ids.get(name)
+        if struct is None or struct not in self.struct_members:
+            raise GlslangError(f"struct {name} is missing from the SPIR-V")
+        names = self.member_names.get(struct, {})
+        layout: dict[str, GlslangMember] = {}
+        for position, member_type in enumerate(self.struct_members[struct]):
+            decorations = self.member_decorations.get((struct, position), {})
+            if "Offset" not in decorations:
+                raise GlslangError(f"{name} member {position} has no Offset")
+            layout[names.get(position, str(position))] = GlslangMember(
+                offset=decorations["Offset"],
+                array_stride=self.array_strides.get(member_type, 0),
+                matrix_stride=decorations.get("MatrixStride", 0),
+            )
+        return layout
+
+
 def parse_disassembly(
     disassembly: str, blocks: Sequence[tuple[Sequence[Member], str]]
 ) -> list[dict[str, GlslangMember]]:
     """Per block `Bi`, its members' decorations, keyed by member name."""
-    struct_ids: dict[str, str] = {}  # block name -> result id
-    for match in _NAME.finditer(disassembly):
-        struct_ids.setdefault(match[2], match[1])
-    member_names: dict[str, dict[int, str]] = {}
-    for match in _MEMBER_NAME.finditer(disassembly):
-        member_names.setdefault(match[1], {})[int(match[2])] = match[3]
-    member_decorations: dict[tuple[str, int], dict[str, int]] = {}
-    for match in _MEMBER_DECORATE.finditer(disassembly):
-        member_decorations.setdefault((match[1], int(match[2])), {})[match[3]] = int(match[4])
-    array_strides = {match[1]: int(match[2]) for match in _ARRAY_STRIDE.finditer(disassembly)}
-    struct_members = {match[1]: match[2].split() for match in _STRUCT.finditer(disassembly)}
-
+    parsed = Disassembly.parse(disassembly)
     layouts: list[dict[str, GlslangMember]] = []
     for index, (members, _) in enumerate(blocks):
-        struct = struct_ids.get(f"B{index}")
-        if struct is None or struct not in struct_members:
-            raise GlslangError(f"block B{index} is missing from the SPIR-V")
-        names = member_names.get(struct, {})
-        types = struct_members[struct]
-        layout: dict[str, GlslangMember] = {}
-        for position, member_type in enumerate(types):
-            decorations = member_decorations.get((struct, position), {})
-            if "Offset" not in decorations:
-                raise GlslangError(f"B{index} member {position} has no Offset")
-            layout[names.get(position, str(position))] = GlslangMember(
-                offset=decorations["Offset"],
-                array_stride=array_strides.get(member_type, 0),
-                matrix_stride=decorations.get("MatrixStride", 0),
-            )
+        layout = parsed.struct_layout(f"B{index}")
         expected = [name for _, name, _ in members]
         if list(layout) != expected:
             raise GlslangError(f"B{index} has members {list(layout)}, expected {expected}")

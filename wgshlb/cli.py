@@ -1,4 +1,4 @@
-"""The `wgshlb` command line: check, layout, glsl."""
+"""The `wgshlb` command line: check, layout, glsl, render."""
 
 from __future__ import annotations
 
@@ -7,14 +7,20 @@ import json
 import os
 import sys
 from collections.abc import Callable
+from dataclasses import fields
 from pathlib import Path
 
-from wgshlb.diagnostics import Diagnostic
+from wgshlb.diagnostics import Diagnostic, DiagnosticError
 from wgshlb.glsl.assemble import assemble_fragment
 from wgshlb.glsl.compile import CompilerUnavailable, IsolatedCompiler
+from wgshlb.gpu.device import NoAdapterError
 from wgshlb.language.library import load_library, parse_source, read_source
 from wgshlb.language.model import Shader
 from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
+from wgshlb.render.output import write_float, write_png
+from wgshlb.render.renderer import FrameStats, Renderer
+from wgshlb.scene.build import build_scene
+from wgshlb.scene.scene_file import load_scene
 
 DEFAULT_SHADERS = Path("assets/shaders")
 
@@ -135,6 +141,32 @@ def cmd_glsl(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_stats(stats: FrameStats) -> None:
+    rows = [(f.name.replace("_", " "), getattr(stats, f.name)) for f in fields(stats)]
+    rows.append(("bytes uploaded", stats.bytes_uploaded))
+    width = max(len(name) for name, _ in rows)
+    for name, value in rows:
+        print(f"  {name:<{width}}  {value}")
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    built = build_scene(load_scene(args.scene))
+    width, height = args.size or built.file.scene.size
+    if width < 1 or height < 1:
+        raise UsageError(f"--size must be positive, got {width} {height}")
+    with Renderer() as renderer:
+        frame = renderer.render(built.file.scene, built.actors, width, height, args.msaa)
+    write_png(args.output, frame.image)
+    print(f"wrote {args.output} ({width}x{height}, msaa {args.msaa})")
+    if args.float:
+        write_float(args.float, frame.image)
+        print(f"wrote {args.float} (float32 shader outputs)")
+    if args.stats:
+        print("frame statistics:")
+        _print_stats(frame.stats)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="wgshlb", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -155,6 +187,17 @@ def build_parser() -> argparse.ArgumentParser:
     glsl.add_argument("file", type=Path)
     glsl.add_argument("--shader", help="only this shader of the file")
     glsl.set_defaults(run=cmd_glsl)
+
+    render = commands.add_parser("render", help="render a scene offscreen to a PNG")
+    render.add_argument("scene", type=Path)
+    render.add_argument("-o", "--output", type=Path, required=True, help="the PNG to write")
+    render.add_argument("--size", type=int, nargs=2, metavar=("W", "H"),
+                        help="image size (default: the scene's)")
+    render.add_argument("--msaa", type=int, choices=(1, 4), default=1)
+    render.add_argument("--float", type=Path, metavar="OUT.npy",
+                        help="also write the float32 shader outputs")
+    render.add_argument("--stats", action="store_true", help="print frame statistics")
+    render.set_defaults(run=cmd_render)
     return parser
 
 
@@ -166,8 +209,14 @@ def main(argv: list[str] | None = None) -> int:
         return run(args)
     except UsageError as error:
         parser.error(str(error))  # exits 2
-    except CompilerUnavailable as error:
+    except DiagnosticError as error:
+        _print_diagnostics(error.diagnostics)
+        return 1
+    except (CompilerUnavailable, NoAdapterError) as error:
         print(f"wgshlb: {error}", file=sys.stderr)
+        return 1
+    except OSError as error:  # an output that cannot be written, say
+        print(f"wgshlb: {error.strerror}: {error.filename}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130

@@ -1,0 +1,104 @@
+"""From a loaded scene file to what the renderer draws: Materials bound to shaders of the
+library, meshes, and actors; every error at its scene-file key."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from wgshlb.language.library import Library, load_library
+from wgshlb.material import Material, MaterialValueError
+from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError, builtin_mesh, load_obj
+from wgshlb.scene.scene_file import SceneFile
+
+
+@dataclass
+class RenderActor:
+    """An actor ready to draw: its mesh, its Material and its transform."""
+
+    name: str
+    mesh: MeshData
+    mesh_key: str  # actors with equal keys share one GPU mesh
+    material: Material
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    visible: bool = True
+
+
+@dataclass
+class BuiltScene:
+    file: SceneFile
+    library: Library
+    materials: dict[str, Material]
+    actors: list[RenderActor]
+
+
+def scene_library(file: SceneFile) -> Library:
+    """The shaders the scene's `shaders` paths name, relative to the scene file."""
+    library = load_library([file.folder / p for p in file.scene.shaders])
+    for diagnostic in library.diagnostics:
+        file.diagnostics.append(diagnostic)
+    return library
+
+
+def build_materials(file: SceneFile, library: Library) -> dict[str, Material]:
+    materials: dict[str, Material] = {}
+    for name, spec in file.scene.materials.items():
+        shader = library.shaders.get(spec.shader)
+        if shader is None:
+            known = ", ".join(sorted(library.shaders)) or "none"
+            file.error(("materials", name, "shader"),
+                       f"materials.{name}.shader: unknown shader '{spec.shader}' "
+                       f"(the library has: {known})")
+            continue
+        material = Material(shader)
+        for key, value in spec.values.items():
+            path = ("materials", name, key)
+            try:
+                material[key] = value
+            except KeyError as error:
+                file.error(path, f"materials.{name}.{key}: {error.args[0]}")
+            except (MaterialValueError, TypeError, ValueError) as error:
+                file.error(path, f"materials.{name}.{key}: {error}")
+        materials[name] = material
+    return materials
+
+
+def _mesh(file: SceneFile, kind: str, tessellation: int | None, index: int,
+          cache: dict[str, MeshData]) -> tuple[str, MeshData] | None:
+    """The actor's mesh and the key under which actors share it."""
+    if kind in BUILTIN_MESHES:
+        key = f"{kind}:{tessellation}"
+    elif kind.lower().endswith(".obj"):
+        key = str((file.folder / kind).resolve())
+    else:
+        file.error(("actors", index, "mesh"),
+                   f"actors[{index}].mesh: unknown mesh '{kind}' (built-in: "
+                   f"{', '.join(BUILTIN_MESHES)}; or a path to an .obj file)")
+        return None
+    if key not in cache:
+        try:
+            cache[key] = (builtin_mesh(kind, tessellation) if kind in BUILTIN_MESHES
+                          else load_obj(Path(key)))
+        except MeshError as error:
+            file.error(("actors", index, "mesh"), f"actors[{index}].mesh: {error}")
+            return None
+    return key, cache[key]
+
+
+def build_scene(file: SceneFile) -> BuiltScene:
+    """Everything the renderer needs; raises DiagnosticError listing every problem."""
+    library = scene_library(file)
+    materials = build_materials(file, library)
+    meshes: dict[str, MeshData] = {}
+    actors: list[RenderActor] = []
+    for index, actor in enumerate(file.scene.actors):
+        mesh = _mesh(file, actor.mesh, actor.tessellation, index, meshes)
+        material = materials.get(actor.material)
+        if mesh is None or material is None:
+            continue
+        actors.append(RenderActor(actor.name, mesh[1], mesh[0], material, actor.position,
+                                  actor.rotation, actor.scale, actor.visible))
+    file.raise_errors()
+    return BuiltScene(file, library, materials, actors)

@@ -1,0 +1,338 @@
+"""Scene files in TOML: loading with errors at file:line:col, and saving losslessly."""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from wgshlb.diagnostics import Diagnostic, DiagnosticError, SourceFile
+from wgshlb.scene.model import (
+    FALLOFFS,
+    LIGHT_TYPES,
+    PROJECTIONS,
+    Actor,
+    Camera,
+    Light,
+    MaterialSpec,
+    Scene,
+)
+
+KeyPath = tuple[str | int, ...]
+_TABLE_ARRAY = re.compile(r"\[\[\s*([^\]]+?)\s*\]\]")
+_TABLE = re.compile(r"\[\s*([^\]]+?)\s*\]")
+_KEY = re.compile(r"(\"[^\"]+\"|[\w-]+)\s*=")
+
+
+class KeyLocator:
+    """Where each table and key of a TOML text is, by its path (("lights", 0, "range"))."""
+
+    def __init__(self, text: str) -> None:
+        self.positions: dict[KeyPath, tuple[int, int]] = {}
+        counts: dict[str, int] = {}
+        table: KeyPath = ()
+        for number, line in enumerate(text.splitlines(), 1):
+            stripped = line.lstrip()
+            col = len(line) - len(stripped) + 1
+            if match := _TABLE_ARRAY.match(stripped):
+                name = match[1]
+                table = (name, counts.get(name, 0))
+                counts[name] = counts.get(name, 0) + 1
+                self.positions.setdefault(table, (number, col))
+            elif match := _TABLE.match(stripped):
+                table = tuple(part.strip().strip('"') for part in match[1].split("."))
+                self.positions.setdefault(table, (number, col))
+            elif match := _KEY.match(stripped):
+                self.positions.setdefault(table + (match[1].strip('"'),), (number, col))
+
+    def find(self, path: KeyPath) -> tuple[int, int]:
+        """The position of `path`, or of the nearest enclosing table that is written."""
+        for end in range(len(path), 0, -1):
+            if path[:end] in self.positions:
+                return self.positions[path[:end]]
+        return 1, 1
+
+
+@dataclass
+class SceneFile:
+    """A loaded scene with what is needed to report later errors at their keys."""
+
+    scene: Scene
+    source: SourceFile
+    locator: KeyLocator
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+
+    @property
+    def folder(self) -> Path:
+        return Path(self.source.path).resolve().parent
+
+    def error(self, path: KeyPath, message: str) -> None:
+        line, col = self.locator.find(path)
+        self.diagnostics.append(Diagnostic(self.source.path, line, col, message,
+                                           source_line=self.source.line_text(line)))
+
+    def raise_errors(self) -> None:
+        if self.diagnostics:
+            raise DiagnosticError(self.diagnostics)
+
+
+def _name(path: KeyPath) -> str:
+    """A key path as the user wrote it: lights[0].range, materials.red.Shine."""
+    text = ""
+    for part in path:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else part)
+    return text
+
+
+class _Reader:
+    """Typed reads of one table's values, each failure an error at its key."""
+
+    def __init__(self, file: SceneFile, table: dict, path: KeyPath) -> None:
+        self.file, self.table, self.path = file, table, path
+
+    def _fail(self, key: str, message: str) -> None:
+        self.file.error(self.path + (key,), f"{_name(self.path + (key,))}: {message}")
+
+    def number(self, key: str, default: float, positive: bool = False) -> float:
+        value = self.table.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self._fail(key, f"expected a number, got {value!r}")
+            return default
+        if not math.isfinite(value):
+            self._fail(key, f"must be finite, got {value}")
+            return default
+        if positive and value <= 0:
+            self._fail(key, f"must be greater than 0, got {value}")
+            return default
+        return float(value)
+
+    def vector(self, key: str, default: tuple, size: int, color: bool = False) -> tuple:
+        value = self.table.get(key, default)
+        sizes = (3, 4) if color else (size,)
+        if not isinstance(value, list | tuple) or len(value) not in sizes or any(
+            isinstance(v, bool) or not isinstance(v, int | float) for v in value
+        ):
+            wanted = " or ".join(str(s) for s in sizes)
+            self._fail(key, f"expected a list of {wanted} numbers, got {value!r}")
+            return default
+        if not all(math.isfinite(v) for v in value):
+            self._fail(key, f"must be finite, got {value}")
+            return default
+        values = tuple(float(v) for v in value)
+        return values + (1.0,) if color and len(values) == 3 else values
+
+    def choice(self, key: str, default: str, choices: tuple[str, ...]) -> str:
+        value = self.table.get(key, default)
+        if value not in choices:
+            self._fail(key, f"expected one of {', '.join(choices)}, got {value!r}")
+            return default
+        return value
+
+    def string(self, key: str, default: str | None = None) -> str | None:
+        value = self.table.get(key, default)
+        if value is None:
+            self._fail(key, "is required")
+            return None
+        if not isinstance(value, str):
+            self._fail(key, f"expected a string, got {value!r}")
+            return default
+        return value
+
+    def flag(self, key: str, default: bool) -> bool:
+        value = self.table.get(key, default)
+        if not isinstance(value, bool):
+            self._fail(key, f"expected true or false, got {value!r}")
+            return default
+        return value
+
+    def integer(self, key: str, default: int | None) -> int | None:
+        value = self.table.get(key, default)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
+            self._fail(key, f"expected an integer, got {value!r}")
+            return default
+        return value
+
+    def only(self, known: tuple[str, ...]) -> None:
+        for key in self.table:
+            if key not in known:
+                self._fail(key, f"unknown key (known: {', '.join(known)})")
+
+
+def _known(kind: type) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(kind))
+
+
+def _camera(file: SceneFile, table: Any) -> Camera:
+    default = Camera()
+    if not isinstance(table, dict):
+        file.error(("camera",), "camera: expected a table [camera]")
+        return default
+    read = _Reader(file, table, ("camera",))
+    read.only(_known(Camera))
+    camera = Camera(
+        projection=read.choice("projection", default.projection, PROJECTIONS),
+        fov=read.number("fov", default.fov, positive=True),
+        height=read.number("height", default.height, positive=True),
+        position=read.vector("position", default.position, 3),
+        target=read.vector("target", default.target, 3),
+        up=read.vector("up", default.up, 3),
+        near=read.number("near", default.near, positive=True),
+        far=read.number("far", default.far, positive=True),
+    )
+    if camera.projection == "perspective" and not camera.fov < 180:
+        file.error(("camera", "fov"), f"camera.fov: must be below 180 degrees, got {camera.fov}")
+    if camera.far <= camera.near:
+        file.error(("camera", "far"), f"camera.far ({camera.far}) must exceed near "
+                                      f"({camera.near})")
+    if camera.position == camera.target:
+        file.error(("camera", "target"), "camera.target: must differ from the position")
+    return camera
+
+
+def _light(file: SceneFile, table: dict, index: int) -> Light:
+    default = Light()
+    read = _Reader(file, table, ("lights", index))
+    read.only(_known(Light))
+    return Light(
+        type=read.choice("type", default.type, LIGHT_TYPES),
+        color=read.vector("color", default.color, 4, color=True),
+        position=read.vector("position", default.position, 3),
+        direction=read.vector("direction", default.direction, 3),
+        falloff=read.choice("falloff", default.falloff, FALLOFFS),
+        range=read.number("range", default.range),
+        angle=read.number("angle", default.angle),
+        on=read.flag("on", default.on),
+    )
+
+
+def _material(file: SceneFile, name: str, table: Any) -> MaterialSpec | None:
+    path: KeyPath = ("materials", name)
+    if not isinstance(table, dict):
+        file.error(path, f"materials.{name}: expected a table [materials.{name}]")
+        return None
+    read = _Reader(file, table, path)
+    shader = read.string("shader")
+    values = {k: v for k, v in table.items() if k != "shader"}
+    for key, value in values.items():
+        numbers = value if isinstance(value, list) else [value]
+        flat = [x for v in numbers for x in (v if isinstance(v, list) else [v])]
+        if any(isinstance(x, float) and not math.isfinite(x) for x in flat):
+            read._fail(key, f"must be finite, got {value}")
+    return None if shader is None else MaterialSpec(shader, values)
+
+
+def _actor(file: SceneFile, table: dict, index: int, materials: dict) -> Actor:
+    read = _Reader(file, table, ("actors", index))
+    read.only(_known(Actor))
+    default = Actor("", "", "")
+    name = read.string("name", f"actor{index}") or f"actor{index}"
+    material = read.string("material") or ""
+    if material and material not in materials:
+        known = ", ".join(materials) or "none"
+        read._fail("material", f"unknown material '{material}' (defined: {known})")
+    return Actor(
+        name=name,
+        mesh=read.string("mesh") or "",
+        material=material,
+        position=read.vector("position", default.position, 3),
+        rotation=read.vector("rotation", default.rotation, 3),
+        scale=read.vector("scale", default.scale, 3),
+        visible=read.flag("visible", default.visible),
+        tessellation=read.integer("tessellation", None),
+    )
+
+
+def _tables(file: SceneFile, data: dict, key: str) -> list[dict]:
+    value = data.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
+        file.error((key,), f"{key}: expected tables [[{key}]]")
+        return []
+    return value
+
+
+def parse_scene(source: SourceFile) -> SceneFile:
+    """The scene in `source`; every problem is in the result's diagnostics."""
+    file = SceneFile(Scene(), source, KeyLocator(source.text))
+    try:
+        data = tomllib.loads(source.text)
+    except tomllib.TOMLDecodeError as error:
+        match = re.search(r"\(at line (\d+), column (\d+)\)", str(error))
+        line, col = (int(match[1]), int(match[2])) if match else (1, 1)
+        message = re.sub(r"\s*\(at line.*\)", "", str(error)) or "invalid TOML"
+        line = min(line, len(source.text.splitlines()) or 1)
+        file.diagnostics.append(Diagnostic(source.path, line, col, f"invalid TOML: {message}",
+                                           source_line=source.line_text(line)))
+        return file
+    root = _Reader(file, data, ())
+    root.only(("camera", "lights", "materials", "actors", "ambient", "background", "size",
+               "shaders"))
+    scene = file.scene
+    scene.camera = _camera(file, data.get("camera", {}))
+    scene.ambient = root.vector("ambient", scene.ambient, 4, color=True)
+    scene.background = root.vector("background", scene.background, 4, color=True)
+    size = root.vector("size", scene.size, 2)
+    if all(v >= 1 and v == int(v) for v in size):
+        scene.size = (int(size[0]), int(size[1]))
+    else:
+        file.error(("size",), f"size: expected two whole numbers >= 1, got {list(size)}")
+    shaders = data.get("shaders", scene.shaders)
+    if isinstance(shaders, list) and all(isinstance(s, str) for s in shaders):
+        scene.shaders = shaders
+    else:
+        file.error(("shaders",), "shaders: expected a list of folder or file paths")
+    scene.lights = [_light(file, t, i) for i, t in enumerate(_tables(file, data, "lights"))]
+    materials = data.get("materials", {})
+    if not isinstance(materials, dict):
+        file.error(("materials",), "materials: expected tables [materials.NAME]")
+        materials = {}
+    for name, table in materials.items():
+        spec = _material(file, name, table)
+        if spec is not None:
+            scene.materials[name] = spec
+    scene.actors = [_actor(file, t, i, materials)
+                    for i, t in enumerate(_tables(file, data, "actors"))]
+    return file
+
+
+def load_scene(path: Path) -> SceneFile:
+    """Read and parse a scene file; raises DiagnosticError for any error."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        reason = error.strerror if isinstance(error, OSError) else "not UTF-8 text"
+        raise DiagnosticError([Diagnostic(str(path), 1, 1, f"cannot read scene: {reason}")]) \
+            from None
+    file = parse_scene(SourceFile(str(path), text))
+    file.raise_errors()
+    return file
+
+
+def scene_to_toml(scene: Scene) -> str:
+    """The scene as TOML; loading the text gives back an equal Scene."""
+    data: dict[str, Any] = {
+        "size": list(scene.size),
+        "ambient": list(scene.ambient),
+        "background": list(scene.background),
+        "shaders": list(scene.shaders),
+        "camera": {k: list(v) if isinstance(v, tuple) else v
+                   for k, v in asdict(scene.camera).items()},
+        "lights": [{k: list(v) if isinstance(v, tuple) else v for k, v in asdict(light).items()}
+                   for light in scene.lights],
+        "materials": {name: {"shader": spec.shader, **spec.values}
+                      for name, spec in scene.materials.items()},
+        "actors": [
+            {k: list(v) if isinstance(v, tuple) else v
+             for k, v in asdict(actor).items() if v is not None}
+            for actor in scene.actors
+        ],
+    }
+    return tomli_w.dumps(data)
+
+
+def save_scene(scene: Scene, path: Path) -> None:
+    path.write_text(scene_to_toml(scene), encoding="utf-8")
