@@ -12,6 +12,7 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import numpy.typing as npt
@@ -355,8 +356,8 @@ def builtin_mesh(kind: str, tessellation: int | None = None) -> MeshData:
 def _smooth_normals(positions: F64, faces: I64) -> F64:
     """Angle-weighted vertex normals (the weighting trimesh uses), not yet normalized.
 
-    Computed here rather than through ``trimesh.Trimesh.vertex_normals``, which without
-    scipy logs a traceback before falling back to a slow path.
+    Computed here rather than through ``trimesh.Trimesh.vertex_normals``, which needs scipy
+    (trimesh < 5) or logs a traceback without it before falling back (trimesh 5.2).
     """
     tri = positions[faces]  # (F, 3, 3)
     face_normals = _normalize(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
@@ -389,10 +390,8 @@ def _decode(data: bytes) -> str:
         return data.decode("latin-1")
 
 
-def _trimesh_parts(text: str) -> list[tuple[F64, I64, F64 | None]]:
+def _trimesh_parts(trimesh: ModuleType, text: str) -> list[tuple[F64, I64, F64 | None]]:
     """Parse OBJ text with trimesh: (positions, faces, file normals or None) per part."""
-    import trimesh  # deferred: only OBJ loading needs it
-
     loaded = trimesh.load(
         io.BytesIO(text.encode("utf-8")),
         file_type="obj",
@@ -456,7 +455,11 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
     except ValueError as error:
         raise fail(str(error)) from error
     try:
-        parts = _trimesh_parts(text)
+        import trimesh  # deferred: only OBJ loading needs it
+    except ImportError as error:
+        raise fail("the trimesh package is not installed") from error
+    try:
+        parts = _trimesh_parts(trimesh, text)
     except Exception as error:  # trimesh raises many kinds; none may escape
         raise fail(f"malformed OBJ data ({_one_line(error)})") from error
     if not parts:
