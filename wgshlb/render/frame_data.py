@@ -94,8 +94,11 @@ def actor_records(view: np.ndarray, models: np.ndarray) -> np.ndarray:
     # numpy is row-major and GLSL column-major: store the transposes.
     records["modelViewMatrix"] = np.transpose(model_view, (0, 2, 1))
     normal = np.zeros_like(model_view)
-    with np.errstate(all="ignore"):  # a zero scale has no normal matrix; draw it black
-        normal[:, :3, :3] = np.linalg.pinv(model_view[:, :3, :3]).transpose(0, 2, 1)
+    try:
+        inverse = np.linalg.inv(model_view[:, :3, :3])
+    except np.linalg.LinAlgError:  # a zero scale somewhere: the pseudo-inverse still works
+        inverse = np.linalg.pinv(model_view[:, :3, :3])
+    normal[:, :3, :3] = inverse.transpose(0, 2, 1)
     normal[:, 3, 3] = 1.0
     records["normalMatrix"] = np.transpose(normal, (0, 2, 1))
     return records

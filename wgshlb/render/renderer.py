@@ -4,6 +4,7 @@ each actor drawn with its own material's shader, skipping all the frame does not
 from __future__ import annotations
 
 import hashlib
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -14,6 +15,7 @@ from wgshlb.glsl.assemble import assemble_fragment
 from wgshlb.glsl.compile import IsolatedCompiler
 from wgshlb.glsl.pipeline_state import DEPTH_FORMAT, create_material_pipeline, vertex_module
 from wgshlb.gpu.device import request_device
+from wgshlb.language.model import Shader
 from wgshlb.material import Material
 from wgshlb.render.frame_data import (
     ACTOR_DTYPE,
@@ -57,14 +59,15 @@ class FrameStats:
 
 
 @dataclass
-class _GpuMesh:
+class GpuMesh:
     vertices: wgpu.GPUBuffer
     indices: wgpu.GPUBuffer
     index_count: int
 
 
 @dataclass
-class _GpuMaterial:
+class GpuMaterial:
+    material: Material  # kept so that its id cannot be reused by another object
     buffer: wgpu.GPUBuffer
     bind_group: wgpu.GPUBindGroup
     size: int
@@ -79,9 +82,56 @@ class _Targets:
 
 
 @dataclass
+class FrameTimes:
+    """Seconds spent in each part of a frame."""
+
+    update: float = 0.0  # culling, sorting, uploads, the draw plan
+    encode: float = 0.0
+    submit: float = 0.0
+    gpu_readback: float = 0.0  # waiting for the GPU and copying the image back
+
+
+@dataclass
+class DrawCommand:
+    """One draw call; the pipeline, material bind group and mesh only where they change."""
+
+    index_count: int
+    instance_count: int
+    first_instance: int
+    pipeline: wgpu.GPURenderPipeline | None = None
+    bind_group: wgpu.GPUBindGroup | None = None
+    mesh: GpuMesh | None = None
+
+
+def encode_draws(pass_: wgpu.GPURenderPassEncoder, draws: list[DrawCommand]) -> None:
+    for draw in draws:
+        if draw.pipeline is not None:
+            pass_.set_pipeline(draw.pipeline)
+        if draw.bind_group is not None:
+            pass_.set_bind_group(1, draw.bind_group)
+        if draw.mesh is not None:
+            pass_.set_vertex_buffer(0, draw.mesh.vertices)
+            pass_.set_index_buffer(draw.mesh.indices, wgpu.IndexFormat.uint32)
+        pass_.draw_indexed(draw.index_count, draw.instance_count, 0, 0, draw.first_instance)
+
+
+@dataclass
+class FramePlan:
+    targets: _Targets
+    background: tuple[float, float, float, float]
+    width: int
+    height: int
+    msaa: int
+    draws: list[DrawCommand]
+    stats: FrameStats
+    times: FrameTimes = field(default_factory=FrameTimes)
+
+
+@dataclass
 class RenderedFrame:
     image: np.ndarray  # (H, W, 4) float32, the shaders' outputs
     stats: FrameStats = field(default_factory=FrameStats)
+    times: FrameTimes = field(default_factory=FrameTimes)
 
 
 def _shader_key(glsl: str) -> str:
@@ -125,9 +175,10 @@ class Renderer:
         self._actor_group: wgpu.GPUBindGroup | None = None
         self._actor_bytes = b""
         self._pipelines: dict[tuple[str, str, int], wgpu.GPURenderPipeline] = {}
-        self._shader_keys: dict[int, tuple[str, str]] = {}  # id(Shader) -> (key, glsl)
-        self._meshes: dict[str, _GpuMesh] = {}
-        self._materials: dict[int, _GpuMaterial] = {}
+        # (id(Shader), msaa) -> (the Shader, its key, its pipeline)
+        self._resolved: dict[tuple[int, int], tuple[Shader, str, wgpu.GPURenderPipeline]] = {}
+        self._meshes: dict[str, GpuMesh] = {}
+        self._materials: dict[int, GpuMaterial] = {}
         self._targets: dict[tuple[int, int, int], _Targets] = {}
 
     def __enter__(self) -> Renderer:
@@ -144,30 +195,36 @@ class Renderer:
 
     # --- cached GPU objects ---
 
-    def _pipeline(self, material: Material, msaa: int, stats: FrameStats) -> tuple[str, object]:
+    def pipeline_for(self, material: Material, msaa: int,
+                     stats: FrameStats) -> tuple[str, wgpu.GPURenderPipeline]:
+        """(shader key, pipeline) of the material's shader: assembled, checked and
+        compiled at its first use, then cached per (shader version, format, MSAA)."""
         shader = material.shader
-        if id(shader) not in self._shader_keys:
-            glsl = assemble_fragment(shader)
-            self._shader_keys[id(shader)] = (_shader_key(glsl.glsl), glsl.glsl)
-            if self.isolate and self._shader_keys[id(shader)][0] not in self._checked:
-                if self._compiler is None:
-                    self._compiler = IsolatedCompiler()
-                diagnostics = self._compiler.compile(glsl)
-                if diagnostics:
-                    del self._shader_keys[id(shader)]
-                    raise DiagnosticError(diagnostics)
-                self._checked.add(self._shader_keys[id(shader)][0])
-        key, glsl_text = self._shader_keys[id(shader)]
+        resolved = self._resolved.get((id(shader), msaa))
+        if resolved is not None and resolved[0] is shader:
+            return resolved[1], resolved[2]
+        assembled = assemble_fragment(shader)
+        key = _shader_key(assembled.glsl)
+        if self.isolate and key not in self._checked:
+            if self._compiler is None:
+                self._compiler = IsolatedCompiler()
+            diagnostics = self._compiler.compile(assembled)
+            if diagnostics:
+                raise DiagnosticError(diagnostics)
+            self._checked.add(key)
         color_format = FLOAT_FORMAT if msaa == 1 else MSAA_FORMAT
         cache_key = (key, color_format, msaa)
         if cache_key not in self._pipelines:
-            fragment = self.device.create_shader_module(code=glsl_text, label="material_frag")
+            fragment = self.device.create_shader_module(code=assembled.glsl,
+                                                        label="material_frag")
             self._pipelines[cache_key] = create_material_pipeline(
                 self.device, self._vertex, fragment, color_format, msaa, self._pipeline_layout)
             stats.pipelines_compiled += 1
+        # The shader itself is kept so that its id cannot be reused by another object.
+        self._resolved[(id(shader), msaa)] = (shader, key, self._pipelines[cache_key])
         return key, self._pipelines[cache_key]
 
-    def _mesh(self, actor: RenderActor) -> _GpuMesh:
+    def mesh_buffers(self, actor: RenderActor) -> GpuMesh:
         if actor.mesh_key not in self._meshes:
             vertices = actor.mesh.vertices()
             vertex_buffer = self.device.create_buffer_with_data(
@@ -175,20 +232,22 @@ class Renderer:
             indices = np.ascontiguousarray(actor.mesh.indices, dtype=np.uint32)
             index_buffer = self.device.create_buffer_with_data(
                 data=indices.tobytes(), usage=wgpu.BufferUsage.INDEX)
-            self._meshes[actor.mesh_key] = _GpuMesh(vertex_buffer, index_buffer, len(indices))
+            self._meshes[actor.mesh_key] = GpuMesh(vertex_buffer, index_buffer, len(indices))
         return self._meshes[actor.mesh_key]
 
-    def _material(self, material: Material, stats: FrameStats) -> _GpuMaterial:
+    def material_binding(self, material: Material, stats: FrameStats) -> GpuMaterial:
         """The material's buffer and bind group, written only when its values changed."""
-        data = material.tobytes()
         gpu = self._materials.get(id(material))
-        if gpu is None or gpu.size != max(len(data), 16):
-            size = max(len(data), 16)  # an empty block still needs a bindable buffer
+        if gpu is not None and gpu.material is material and gpu.version == material.version:
+            return gpu
+        data = material.tobytes()
+        size = max(len(data), 16)  # an empty block still needs a bindable buffer
+        if gpu is None or gpu.material is not material or gpu.size != size:
             buffer = self.device.create_buffer(size=size, usage=_UNIFORM)
             group = self.device.create_bind_group(layout=self._material_layout, entries=[
                 {"binding": 0, "resource": {"buffer": buffer}}])
-            gpu = self._materials[id(material)] = _GpuMaterial(buffer, group, size)
-        if gpu.version != material.version and data:
+            gpu = self._materials[id(material)] = GpuMaterial(material, buffer, group, size)
+        if data:
             self.device.queue.write_buffer(gpu.buffer, 0, data)
             stats.material_bytes += len(data)
         gpu.version = material.version
@@ -231,8 +290,14 @@ class Renderer:
 
     def render(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
                msaa: int = 1) -> RenderedFrame:
+        return self.execute(self.prepare(scene, actors, width, height, msaa))
+
+    def prepare(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
+                msaa: int = 1) -> FramePlan:
+        """The update and lights phases: cull and sort the actors, upload what changed,
+        and plan the draws."""
+        start = time.perf_counter()
         stats = FrameStats()
-        # update: transforms, visibility and culling, then the draw order
         camera = scene.camera
         view = look_at(*(np.asarray(v, dtype=np.float64)
                          for v in (camera.position, camera.target, camera.up)))
@@ -240,11 +305,13 @@ class Renderer:
         shown = [a for a in actors if a.visible]
         stats.actors_hidden = len(actors) - len(shown)
         drawn, models = self._cull(shown, view, projection, stats)
-        order = sorted(range(len(drawn)), key=lambda i: self._sort_key(drawn[i], msaa, stats))
+        shader_keys = {id(a.material): self.pipeline_for(a.material, msaa, stats)[0]
+                       for a in drawn}
+        sort_keys = [(shader_keys[id(a.material)], id(a.material), a.mesh_key) for a in drawn]
+        order = sorted(range(len(drawn)), key=sort_keys.__getitem__)
         drawn = [drawn[i] for i in order]
         models = models[order] if len(order) else models
         self._upload_actors(actor_records(view, models), stats)
-        # lights: frame data once per frame, only when it changed
         frame = camera_record(camera, view, projection).tobytes() + \
             lights_record(scene, view).tobytes()
         stats.lights_sent = int(np.frombuffer(frame, "<i4", 1, CAMERA_DTYPE.itemsize + 16)[0])
@@ -253,16 +320,22 @@ class Renderer:
             self.device.queue.write_buffer(self._lights_buffer, 0, frame[CAMERA_DTYPE.itemsize:])
             stats.frame_bytes += len(frame)
             self._frame_bytes = frame
-        # begin
-        targets = self._target(width, height, msaa)
+        plan = FramePlan(self._target(width, height, msaa), scene.background, width, height,
+                         msaa, self._plan_draws(drawn, msaa, stats), stats)
+        plan.times.update = time.perf_counter() - start
+        return plan
+
+    def execute(self, plan: FramePlan) -> RenderedFrame:
+        """The begin, actors and end phases: encode the planned draws, submit, read back."""
+        start = time.perf_counter()
+        targets = plan.targets
         encoder = self.device.create_command_encoder()
-        background = scene.background
         pass_ = encoder.begin_render_pass(
             color_attachments=[{
                 "view": targets.color.create_view(),
                 "resolve_target": targets.resolve.create_view() if targets.resolve else None,
-                "clear_value": background, "load_op": "clear",
-                "store_op": "store" if msaa == 1 else "discard",
+                "clear_value": plan.background, "load_op": "clear",
+                "store_op": "store" if plan.msaa == 1 else "discard",
             }],
             depth_stencil_attachment={
                 "view": targets.depth.create_view(), "depth_clear_value": 0.0,
@@ -271,17 +344,17 @@ class Renderer:
         )
         pass_.set_bind_group(0, self._frame_group)
         pass_.set_bind_group(2, self._actor_group)
-        # actors: one draw per run of actors sharing material and mesh
-        self._draw_actors(pass_, drawn, msaa, stats)
+        encode_draws(pass_, plan.draws)
         pass_.end()
-        self.device.queue.submit([encoder.finish()])
-        # end: read the shader outputs back
-        texture = targets.resolve or targets.color
-        return RenderedFrame(self._read(texture, width, height, msaa), stats)
-
-    def _sort_key(self, actor: RenderActor, msaa: int, stats: FrameStats) -> tuple:
-        key, _ = self._pipeline(actor.material, msaa, stats)
-        return key, id(actor.material), actor.mesh_key
+        commands = encoder.finish()
+        encoded = time.perf_counter()
+        self.device.queue.submit([commands])
+        submitted = time.perf_counter()
+        image = self._read(targets.resolve or targets.color, plan.width, plan.height, plan.msaa)
+        times = plan.times
+        times.encode, times.submit = encoded - start, submitted - encoded
+        times.gpu_readback = time.perf_counter() - submitted
+        return RenderedFrame(image, plan.stats, times)
 
     def _cull(self, actors: list[RenderActor], view: np.ndarray, projection: np.ndarray,
               stats: FrameStats) -> tuple[list[RenderActor], np.ndarray]:
@@ -302,8 +375,11 @@ class Renderer:
         stats.actors_culled = int((~inside).sum())
         return [a for a, keep in zip(actors, inside, strict=True) if keep], models[inside]
 
-    def _draw_actors(self, pass_: wgpu.GPURenderPassEncoder, drawn: list[RenderActor],
-                     msaa: int, stats: FrameStats) -> None:
+    def _plan_draws(self, drawn: list[RenderActor], msaa: int,
+                    stats: FrameStats) -> list[DrawCommand]:
+        """One draw per run of actors sharing material and mesh (instanced), with the
+        pipeline, bind group and buffers named only where they change."""
+        draws: list[DrawCommand] = []
         current_pipeline = current_material = current_mesh = None
         start = 0
         while start < len(drawn):
@@ -312,25 +388,24 @@ class Renderer:
             while end < len(drawn) and drawn[end].material is actor.material \
                     and drawn[end].mesh_key == actor.mesh_key:
                 end += 1
-            _, pipeline = self._pipeline(actor.material, msaa, stats)
+            _, pipeline = self.pipeline_for(actor.material, msaa, stats)
+            mesh = self.mesh_buffers(actor)
+            command = DrawCommand(mesh.index_count, end - start, start)
             if pipeline is not current_pipeline:
-                pass_.set_pipeline(pipeline)
+                command.pipeline = current_pipeline = pipeline
                 stats.pipeline_switches += 1
-                current_pipeline = pipeline
             if actor.material is not current_material:
-                pass_.set_bind_group(1, self._material(actor.material, stats).bind_group)
-                stats.bind_group_switches += 1
+                command.bind_group = self.material_binding(actor.material, stats).bind_group
                 current_material = actor.material
-            if actor.mesh_key != current_mesh:
-                mesh = self._mesh(actor)
-                pass_.set_vertex_buffer(0, mesh.vertices)
-                pass_.set_index_buffer(mesh.indices, wgpu.IndexFormat.uint32)
-                current_mesh = actor.mesh_key
-            pass_.draw_indexed(self._meshes[actor.mesh_key].index_count, end - start, 0, 0, start)
-            stats.draws += 1
+                stats.bind_group_switches += 1
+            if mesh is not current_mesh:
+                command.mesh = current_mesh = mesh
+            draws.append(command)
             stats.instanced_groups += int(end - start > 1)
             start = end
+        stats.draws = len(draws)
         stats.actors_drawn = len(drawn)
+        return draws
 
     def _read(self, texture: wgpu.GPUTexture, width: int, height: int, msaa: int) -> np.ndarray:
         pixel_bytes = 16 if msaa == 1 else 8

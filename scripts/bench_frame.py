@@ -1,0 +1,173 @@
+#!/usr/bin/env python3
+"""Median frame time for N actors, each with its own material and all sharing one,
+broken into update / encode / submit / GPU+readback; against the same draws issued by
+a bare wgpu loop, by a naive loop as the seed does it (set the pipeline, rewrite and bind
+the material for every actor, every frame), and by pygfx. Run through scripts/run.sh's
+environment: `.venv/bin/python scripts/bench_frame.py`."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import wgpu
+
+from wgshlb.language.library import load_library
+from wgshlb.material import Material
+from wgshlb.render.renderer import FramePlan, FrameStats, Renderer
+from wgshlb.scene.build import RenderActor
+from wgshlb.scene.meshes import builtin_mesh
+from wgshlb.scene.model import Camera, Light, Scene
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "scripts"))
+from bench_language import cpu_name  # noqa: E402
+
+WARMUP = 3
+
+
+def grid_scene(count: int, shared: bool) -> tuple[Scene, list[RenderActor]]:
+    """`count` spheres (80 triangles) on a square grid that fills the view; the same
+    layout bench_pygfx.py builds."""
+    side = math.ceil(math.sqrt(count))
+    distance = 1.5 * side * 2.5 / (2 * math.tan(math.radians(20))) + 2
+    scene = Scene(camera=Camera(fov=40.0, position=(0.0, 0.0, distance), near=0.1, far=1000.0),
+                  lights=[Light(type="point", position=(-3.0, 3.0, distance))])
+    phong = load_library([ROOT / "assets/shaders"]).shaders["Phong"]
+    mesh = builtin_mesh("sphere", 1)
+    one = Material(phong)
+    actors = []
+    for i in range(count):
+        material = one if shared else Material(phong)
+        if not shared:
+            material["Diffuse"] = ((i % 7) / 7, (i % 5) / 5, (i % 3) / 3, 1.0)
+        position = ((i % side - (side - 1) / 2) * 2.5, (i // side - (side - 1) / 2) * 2.5, 0.0)
+        actors.append(RenderActor(f"s{i}", mesh, "sphere:1", material, position))
+    return scene, actors
+
+
+def median(function: Callable[[], object], frames: int) -> float:
+    for _ in range(WARMUP):
+        function()
+    times = []
+    for _ in range(frames):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def begin_pass(renderer: Renderer, plan: FramePlan) -> tuple:
+    encoder = renderer.device.create_command_encoder()
+    pass_ = encoder.begin_render_pass(
+        color_attachments=[{"view": plan.targets.color.create_view(), "load_op": "clear",
+                            "clear_value": plan.background, "store_op": "store"}],
+        depth_stencil_attachment={"view": plan.targets.depth.create_view(),
+                                  "depth_clear_value": 0.0, "depth_load_op": "clear",
+                                  "depth_store_op": "discard"})
+    pass_.set_bind_group(0, renderer._frame_group)
+    pass_.set_bind_group(2, renderer._actor_group)
+    return encoder, pass_
+
+
+def finish(renderer: Renderer, plan: FramePlan, encoder: wgpu.GPUCommandEncoder) -> None:
+    renderer.device.queue.submit([encoder.finish()])
+    renderer.device.queue.read_texture({"texture": plan.targets.color},
+                                       {"bytes_per_row": plan.width * 16},
+                                       (plan.width, plan.height, 1))
+
+
+def bare_frame(renderer: Renderer, plan: FramePlan) -> None:
+    """The draws our renderer planned, issued with nothing else around them."""
+    encoder, pass_ = begin_pass(renderer, plan)
+    for draw in plan.draws:
+        if draw.pipeline is not None:
+            pass_.set_pipeline(draw.pipeline)
+        if draw.bind_group is not None:
+            pass_.set_bind_group(1, draw.bind_group)
+        if draw.mesh is not None:
+            pass_.set_vertex_buffer(0, draw.mesh.vertices)
+            pass_.set_index_buffer(draw.mesh.indices, wgpu.IndexFormat.uint32)
+        pass_.draw_indexed(draw.index_count, draw.instance_count, 0, 0, draw.first_instance)
+    pass_.end()
+    finish(renderer, plan, encoder)
+
+
+def naive_frame(renderer: Renderer, plan: FramePlan, actors: list[RenderActor]) -> None:
+    """The seed's loop: per actor, every frame, select the program, rewrite and bind the
+    material, draw it alone."""
+    encoder, pass_ = begin_pass(renderer, plan)
+    stats = FrameStats()
+    queue = renderer.device.queue
+    for index, actor in enumerate(actors):
+        _, pipeline = renderer.pipeline_for(actor.material, 1, stats)
+        pass_.set_pipeline(pipeline)
+        binding = renderer.material_binding(actor.material, stats)
+        queue.write_buffer(binding.buffer, 0, actor.material.tobytes())
+        pass_.set_bind_group(1, binding.bind_group)
+        mesh = renderer.mesh_buffers(actor)
+        pass_.set_vertex_buffer(0, mesh.vertices)
+        pass_.set_index_buffer(mesh.indices, wgpu.IndexFormat.uint32)
+        pass_.draw_indexed(mesh.index_count, 1, 0, 0, index)
+    pass_.end()
+    finish(renderer, plan, encoder)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--counts", type=int, nargs="+", default=[1, 10, 100, 1000, 10000])
+    parser.add_argument("--frames", type=int, default=10)
+    parser.add_argument("--size", type=int, default=256)
+    parser.add_argument("--no-pygfx", action="store_true", help="skip the pygfx comparison")
+    args = parser.parse_args()
+
+    renderer = Renderer(isolate=False)
+    print(f"machine: {cpu_name()}, {os.cpu_count()} cores, adapter: "
+          f"{renderer.device.adapter.info['device']}; {args.size}x{args.size}, median of "
+          f"{args.frames} frames after {WARMUP} warm-up")
+    pygfx: dict | str = "skipped (--no-pygfx)"
+    if not args.no_pygfx:
+        from bench_pygfx import pygfx_frame_times
+        pygfx = pygfx_frame_times(args.counts, args.frames, args.size)
+    header = (f"{'actors':>6} {'materials':>9} | {'ours ms':>8} {'update':>7} {'encode':>7} "
+              f"{'submit':>7} {'gpu+rb':>7} | {'bare ms':>8} {'ours/bare':>9} | "
+              f"{'naive ms':>8} {'naive/ours':>10} | {'pygfx ms':>8} {'pygfx/ours':>10}")
+    print(header)
+    print("-" * len(header))
+    for count in args.counts:
+        for shared in (False, True):
+            scene, actors = grid_scene(count, shared)
+            size = args.size
+            parts: list = []
+
+            def ours(scene: Scene = scene, actors: list = actors) -> None:
+                parts.append(renderer.render(scene, actors, size, size).times)
+
+            total = median(ours, args.frames)
+            keep = parts[WARMUP:]
+            update, encode, submit, readback = (
+                statistics.median(getattr(t, name) for t in keep) * 1000
+                for name in ("update", "encode", "submit", "gpu_readback"))
+            plan = renderer.prepare(scene, actors, size, size)
+            bare = median(lambda plan=plan: bare_frame(renderer, plan), args.frames)
+            naive = median(lambda plan=plan, actors=actors: naive_frame(renderer, plan, actors),
+                           args.frames)
+            mode = "shared" if shared else "distinct"
+            theirs = pygfx.get(count, {}).get(mode) if isinstance(pygfx, dict) else None
+            pygfx_cells = (f"{theirs * 1000:>8.2f} {theirs / total:>10.2f}" if theirs
+                           else f"{'-':>8} {'-':>10}")
+            print(f"{count:>6} {mode:>9} | {total * 1000:>8.2f} {update:>7.2f} {encode:>7.2f} "
+                  f"{submit:>7.2f} {readback:>7.2f} | {bare * 1000:>8.2f} {total / bare:>9.2f} | "
+                  f"{naive * 1000:>8.2f} {naive / total:>10.2f} | {pygfx_cells}", flush=True)
+    if isinstance(pygfx, str):
+        print(f"pygfx: {pygfx}")
+
+
+if __name__ == "__main__":
+    main()
