@@ -14,6 +14,7 @@ from wgshlb.diagnostics import Diagnostic, DiagnosticError
 from wgshlb.glsl.assemble import assemble_fragment
 from wgshlb.glsl.compile import CompilerUnavailable, IsolatedCompiler
 from wgshlb.gpu.device import NoAdapterError
+from wgshlb.language.cache import default_cache
 from wgshlb.language.library import load_library, parse_source, read_source
 from wgshlb.language.model import Shader
 from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
@@ -35,7 +36,8 @@ def _print_diagnostics(diagnostics: list[Diagnostic]) -> None:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    library = load_library(args.paths or [DEFAULT_SHADERS])
+    cache = default_cache()
+    library = load_library(args.paths or [DEFAULT_SHADERS], cache)
     diagnostics = list(library.diagnostics)
     if library.shaders:
         with IsolatedCompiler() as compiler:
@@ -45,6 +47,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     errors = len(diagnostics)
     print(f"checked {len(library.files)} file(s), {len(library.shaders)} shader(s): "
           f"{errors} error(s)")
+    if cache is not None:
+        print(cache.report())
     return 1 if errors else 0
 
 
@@ -150,7 +154,8 @@ def _print_stats(stats: FrameStats) -> None:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    built = build_scene(load_scene(args.scene))
+    cache = default_cache()
+    built = build_scene(load_scene(args.scene), cache)
     width, height = args.size or built.file.scene.size
     if width < 1 or height < 1:
         raise UsageError(f"--size must be positive, got {width} {height}")
@@ -164,6 +169,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.stats:
         print("frame statistics:")
         _print_stats(frame.stats)
+        if cache is not None:
+            print(cache.report())
     return 0
 
 

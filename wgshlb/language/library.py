@@ -4,11 +4,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from wgshlb.diagnostics import Diagnostic, SourceFile, at
 from wgshlb.language.model import Shader
 from wgshlb.language.parser import parse
 from wgshlb.language.semantics import check_shader
+
+if TYPE_CHECKING:
+    from wgshlb.language.cache import ParseCache
 
 SHLB_SUFFIX = ".shlb"
 
@@ -38,29 +42,40 @@ def read_source(path: Path) -> SourceFile | Diagnostic:
         )
 
 
-def parse_source(
-    source: SourceFile, declared: dict[str, str] | None = None
-) -> tuple[list[Shader], list[Diagnostic]]:
-    """Parse and check every shader of one file.
+@dataclass
+class FileResult:
+    """What one file holds: its valid shaders, its errors, and every shader it declares
+    (valid or not, by name and offset) for the library's duplicate-name check."""
 
-    `declared` maps the shader names met so far (in earlier files too) to where they
-    were declared; a name seen again is an error even where the first shader had errors.
-    """
-    declared = {} if declared is None else declared
+    shaders: list[Shader]
+    diagnostics: list[Diagnostic]
+    declared: list[tuple[str, int]]
+
+
+def check_file(source: SourceFile) -> FileResult:
+    """Parse and check every shader of one file."""
     decls, diagnostics = parse(source)
-    shaders: list[Shader] = []
+    result = FileResult([], diagnostics, [])
+    first: dict[str, int] = {}
     for decl in decls:
-        if decl.name in declared:
+        if decl.name in first:
+            line, col = source.position(first[decl.name])
             diagnostics.append(at(source, decl.offset, f"duplicate shader name '{decl.name}' "
-                                                       f"(first defined at {declared[decl.name]})"))
+                                                       f"(first defined at {source.path}:"
+                                                       f"{line}:{col})"))
             continue
-        line, col = source.position(decl.offset)
-        declared[decl.name] = f"{source.path}:{line}:{col}"
+        first[decl.name] = decl.offset
+        result.declared.append((decl.name, decl.offset))
         shader, errors = check_shader(source, decl)
         diagnostics += errors
         if shader is not None:
-            shaders.append(shader)
-    return shaders, diagnostics
+            result.shaders.append(shader)
+    return result
+
+
+def parse_source(source: SourceFile) -> tuple[list[Shader], list[Diagnostic]]:
+    result = check_file(source)
+    return result.shaders, result.diagnostics
 
 
 def shlb_files(paths: list[Path]) -> tuple[list[Path], list[Diagnostic]]:
@@ -77,17 +92,29 @@ def shlb_files(paths: list[Path]) -> tuple[list[Path], list[Diagnostic]]:
     return files, missing
 
 
-def load_library(paths: list[Path]) -> Library:
-    """Load shaders from files and folders; shader names must be unique across them."""
+def load_library(paths: list[Path], cache: ParseCache | None = None) -> Library:
+    """Load shaders from files and folders; shader names must be unique across them.
+
+    With a cache, a file whose content was checked before is not parsed again.
+    """
     files, diagnostics = shlb_files(paths)
     library = Library(diagnostics=diagnostics, files=[str(f) for f in files])
-    declared: dict[str, str] = {}
+    declared: dict[str, str] = {}  # shader name -> where it was first declared
     for path in files:
         source = read_source(path)
         if isinstance(source, Diagnostic):
             library.diagnostics.append(source)
             continue
-        shaders, errors = parse_source(source, declared)
-        library.diagnostics += errors
-        library.shaders.update((shader.name, shader) for shader in shaders)
+        result = cache.check_file(source) if cache else check_file(source)
+        library.diagnostics += result.diagnostics
+        duplicates = set()
+        for name, offset in result.declared:
+            if name in declared:
+                duplicates.add(name)
+                library.diagnostics.append(at(source, offset, (
+                    f"duplicate shader name '{name}' (first defined at {declared[name]})")))
+            else:
+                line, col = source.position(offset)
+                declared[name] = f"{source.path}:{line}:{col}"
+        library.shaders.update((s.name, s) for s in result.shaders if s.name not in duplicates)
     return library

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from wgshlb.language.cache import ParseCache
 from wgshlb.language.library import Library, load_library
 from wgshlb.material import Material, MaterialValueError
 from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError, builtin_mesh, load_obj
@@ -34,9 +35,9 @@ class BuiltScene:
     actors: list[RenderActor]
 
 
-def scene_library(file: SceneFile) -> Library:
+def scene_library(file: SceneFile, cache: ParseCache | None = None) -> Library:
     """The shaders the scene's `shaders` paths name, relative to the scene file."""
-    library = load_library([file.folder / p for p in file.scene.shaders])
+    library = load_library([file.folder / p for p in file.scene.shaders], cache)
     for diagnostic in library.diagnostics:
         file.diagnostics.append(diagnostic)
     return library
@@ -87,9 +88,9 @@ def _mesh(file: SceneFile, kind: str, tessellation: int | None, index: int,
     return key, cache[key]
 
 
-def build_scene(file: SceneFile) -> BuiltScene:
+def build_scene(file: SceneFile, cache: ParseCache | None = None) -> BuiltScene:
     """Everything the renderer needs; raises DiagnosticError listing every problem."""
-    library = scene_library(file)
+    library = scene_library(file, cache)
     materials = build_materials(file, library)
     meshes: dict[str, MeshData] = {}
     actors: list[RenderActor] = []
