@@ -18,6 +18,7 @@ from wgshlb.language.cache import default_cache
 from wgshlb.language.library import load_library, parse_source, read_source
 from wgshlb.language.model import Shader
 from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
+from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
 from wgshlb.render.renderer import FrameStats, Renderer
 from wgshlb.scene.build import build_scene
@@ -161,6 +162,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise UsageError(f"--size must be positive, got {width} {height}")
     with Renderer() as renderer:
         frame = renderer.render(built.file.scene, built.actors, width, height, args.msaa)
+        reports = (check_non_finite(renderer, built.file.scene, built.actors, built.materials,
+                                    width, height) if args.check_nan else [])
     write_png(args.output, frame.image)
     print(f"wrote {args.output} ({width}x{height}, msaa {args.msaa})")
     if args.float:
@@ -171,6 +174,12 @@ def cmd_render(args: argparse.Namespace) -> int:
         _print_stats(frame.stats)
         if cache is not None:
             print(cache.report())
+    if args.check_nan:
+        for report in reports:
+            print(f"{args.scene}: error: {report.format()}", file=sys.stderr)
+        if reports:
+            return 1
+        print("no NaN or Inf in any material's output")
     return 0
 
 
@@ -204,6 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--float", type=Path, metavar="OUT.npy",
                         help="also write the float32 shader outputs")
     render.add_argument("--stats", action="store_true", help="print frame statistics")
+    render.add_argument("--check-nan", action="store_true",
+                        help="report materials whose output has NaN or Inf (exit 1 if any)")
     render.set_defaults(run=cmd_render)
     return parser
 
