@@ -32,10 +32,12 @@ from bench_language import cpu_name  # noqa: E402
 WARMUP = 3
 
 
-def grid_scene(count: int, shared: bool) -> tuple[Scene, list[RenderActor]]:
+def grid_scene(count: int, shared: bool,
+               visible: int | None = None) -> tuple[Scene, list[RenderActor]]:
     """`count` spheres (80 triangles) on a square grid that fills the view; the same
-    layout bench_pygfx.py builds."""
-    side = math.ceil(math.sqrt(count))
+    layout bench_pygfx.py builds. With `visible`, the camera frames only that many and
+    the others lie outside the frustum."""
+    side = math.ceil(math.sqrt(count if visible is None else visible))
     distance = 1.5 * side * 2.5 / (2 * math.tan(math.radians(20))) + 2
     scene = Scene(camera=Camera(fov=40.0, position=(0.0, 0.0, distance), near=0.1, far=1000.0),
                   lights=[Light(type="point", position=(-3.0, 3.0, distance))])
@@ -47,7 +49,10 @@ def grid_scene(count: int, shared: bool) -> tuple[Scene, list[RenderActor]]:
         material = one if shared else Material(phong)
         if not shared:
             material["Diffuse"] = ((i % 7) / 7, (i % 5) / 5, (i % 3) / 3, 1.0)
-        position = ((i % side - (side - 1) / 2) * 2.5, (i // side - (side - 1) / 2) * 2.5, 0.0)
+        row = i // side
+        position = ((i % side - (side - 1) / 2) * 2.5, (row - (side - 1) / 2) * 2.5, 0.0)
+        if visible is not None and i >= visible:  # off-screen: far to the side
+            position = (1000.0 + (i % side) * 2.5, row * 2.5, 0.0)
         actors.append(RenderActor(f"s{i}", mesh, "sphere:1", material, position))
     return scene, actors
 
@@ -130,7 +135,7 @@ def main() -> None:
     renderer = Renderer(isolate=False)
     print(f"machine: {cpu_name()}, {os.cpu_count()} cores, adapter: "
           f"{renderer.device.adapter.info['device']}; {args.size}x{args.size}, median of "
-          f"{args.frames} frames after {WARMUP} warm-up")
+          f"{args.frames} frames after {WARMUP} warm-up; 'ours' frames are unchanged ones")
     pygfx: dict | str = "skipped (--no-pygfx)"
     if not args.no_pygfx:
         from bench_pygfx import pygfx_frame_times
@@ -146,8 +151,8 @@ def main() -> None:
             size = args.size
             parts: list = []
 
-            def ours(scene: Scene = scene, actors: list = actors) -> None:
-                parts.append(renderer.render(scene, actors, size, size).times)
+            def ours(scene: Scene = scene, actors: list = actors, parts: list = parts) -> None:
+                parts.append(renderer.render(scene, actors, args.size, args.size).times)
 
             total = median(ours, args.frames)
             keep = parts[WARMUP:]
@@ -167,6 +172,31 @@ def main() -> None:
                   f"{naive * 1000:>8.2f} {naive / total:>10.2f} | {pygfx_cells}", flush=True)
     if isinstance(pygfx, str):
         print(f"pygfx: {pygfx}")
+    culling_and_instancing(renderer, args.size, args.frames)
+
+
+def culling_and_instancing(renderer: Renderer, size: int, frames: int) -> None:
+    """10,000 actors: all in view or 90% off-screen, distinct or shared material and mesh.
+    Every timed frame is one where nothing changed: it uploads nothing."""
+    print(f"\nculling and instancing, 10,000 actors, unchanged frames ({size}x{size}):")
+    header = (f"{'materials':>9} {'in view':>8} | {'frame ms':>9} {'draws':>6} {'culled':>7} "
+              f"{'instanced':>9} {'uploaded B':>10}")
+    print(header)
+    print("-" * len(header))
+    for shared in (False, True):
+        for visible in (10000, 1000):
+            scene, actors = grid_scene(10000, shared, visible)
+            last: list = []
+
+            def frame(scene: Scene = scene, actors: list = actors, last: list = last) -> None:
+                last[:] = [renderer.render(scene, actors, size, size).stats]
+
+            total = median(frame, frames)
+            stats = last[0]
+            mode = "shared" if shared else "distinct"
+            print(f"{mode:>9} {visible:>8} | {total * 1000:>9.2f} {stats.draws:>6} "
+                  f"{stats.actors_culled:>7} {stats.instanced_groups:>9} "
+                  f"{stats.bytes_uploaded:>10}", flush=True)
 
 
 if __name__ == "__main__":
