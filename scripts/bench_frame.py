@@ -20,7 +20,7 @@ import wgpu
 
 from wgshlb.language.library import load_library
 from wgshlb.material import Material
-from wgshlb.render.renderer import FramePlan, FrameStats, Renderer
+from wgshlb.render.renderer import FramePlan, FrameStats, Renderer, encode_draws
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import builtin_mesh
 from wgshlb.scene.model import Camera, Light, Scene
@@ -91,15 +91,7 @@ def finish(renderer: Renderer, plan: FramePlan, encoder: wgpu.GPUCommandEncoder)
 def bare_frame(renderer: Renderer, plan: FramePlan) -> None:
     """The draws our renderer planned, issued with nothing else around them."""
     encoder, pass_ = begin_pass(renderer, plan)
-    for draw in plan.draws:
-        if draw.pipeline is not None:
-            pass_.set_pipeline(draw.pipeline)
-        if draw.bind_group is not None:
-            pass_.set_bind_group(1, draw.bind_group)
-        if draw.mesh is not None:
-            pass_.set_vertex_buffer(0, draw.mesh.vertices)
-            pass_.set_index_buffer(draw.mesh.indices, wgpu.IndexFormat.uint32)
-        pass_.draw_indexed(draw.index_count, draw.instance_count, 0, 0, draw.first_instance)
+    encode_draws(pass_, plan.draws)
     pass_.end()
     finish(renderer, plan, encoder)
 
