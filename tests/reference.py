@@ -113,16 +113,18 @@ def look_at(position: ArrayLike, target: ArrayLike, up: ArrayLike) -> FloatArray
 class _Light:
     """One entry of `lights.props`, in view space (the GLSL `Light` struct)."""
 
-    def __init__(self, light: Mapping[str, Any], view: FloatArray) -> None:
+    def __init__(self, light: Mapping[str, Any], view: FloatArray,
+                 dtype: npt.DTypeLike = np.float64) -> None:
         spec = {**LIGHT_DEFAULTS, **light}
         unknown = set(spec) - set(LIGHT_DEFAULTS)
         if unknown:
             raise ValueError(f"unknown light keys {sorted(unknown)}")
         self.type = LIGHT_TYPES.index(spec["type"])
         self.falloff = FALLOFFS.index(spec["falloff"])
-        self.color = _vec(spec["color"], 4)
-        self.position = (view @ np.append(_vec(spec["position"], 3), 1.0))[:3]
-        self.direction = view[:3, :3] @ _normalize(_vec(spec["direction"], 3))
+        # Computed in float64, then rounded to `dtype`, as the renderer uploads them.
+        self.color = _vec(spec["color"], 4).astype(dtype)
+        self.position = (view @ np.append(_vec(spec["position"], 3), 1.0))[:3].astype(dtype)
+        self.direction = (view[:3, :3] @ _normalize(_vec(spec["direction"], 3))).astype(dtype)
         self.range = float(spec["range"])
         self.angle = float(spec["angle"])
 
@@ -132,7 +134,7 @@ def _light_vector(light: _Light, P: FloatArray) -> tuple[BoolArray, FloatArray, 
     n = P.shape[0]
     if light.type == 0:
         return np.ones(n, dtype=bool), np.broadcast_to(-light.direction, P.shape).copy(), \
-            np.zeros(n)
+            np.zeros(n, P.dtype)
     L = light.position - P
     d = np.linalg.norm(L, axis=-1)
     lit = ~((d == 0.0) | ((light.range > 0.0) & (d > light.range)))
@@ -160,7 +162,7 @@ def _view_vector(projection_type: int, P: FloatArray) -> FloatArray:
     """viewVector(P): normalize(P) for perspective, camera.viewDir = (0, 0, -1) for parallel."""
     if projection_type == 0:
         return P / np.linalg.norm(P, axis=-1, keepdims=True)
-    return np.broadcast_to(np.array([0.0, 0.0, -1.0]), P.shape).copy()
+    return np.broadcast_to(np.array([0.0, 0.0, -1.0], P.dtype), P.shape).copy()
 
 
 def _shading_normal(g_normal: FloatArray, V: FloatArray) -> FloatArray:
@@ -216,7 +218,7 @@ def _orennayar(m: dict[str, FloatArray], P: FloatArray, V: FloatArray, N: FloatA
         lit, L, d = _light_vector(light, P)
         brightness = _oren_nayar_brightness(L, -V, N, roughness, albedo)
         color += _light_color(light, d, lit)[:, :3] * brightness[:, None]
-    return np.concatenate([np.minimum(color, 1.0), np.ones((P.shape[0], 1))], axis=1)
+    return np.concatenate([np.minimum(color, 1.0), np.ones((P.shape[0], 1), P.dtype)], axis=1)
 
 
 def _toon(m: dict[str, FloatArray], P: FloatArray, V: FloatArray, N: FloatArray,
@@ -232,7 +234,7 @@ def _toon(m: dict[str, FloatArray], P: FloatArray, V: FloatArray, N: FloatArray,
         intensity = np.where(NdotL > full_threshold, full,
                              np.where(NdotL > partial_threshold, partial, 0.0))
         color += _light_color(light, d, lit)[:, :3] * base[:3] * intensity[:, None]
-    alpha = np.full((P.shape[0], 1), base[3])
+    alpha = np.full((P.shape[0], 1), base[3], P.dtype)
     return np.concatenate([np.minimum(color, 1.0), alpha], axis=1)
 
 
@@ -260,16 +262,18 @@ def material_values(shader: str, values: Mapping[str, ArrayLike]) -> dict[str, F
 # --- Geometry --------------------------------------------------------------------------------
 
 
-def _rays(width: int, height: int, camera: Mapping[str, Any]
+def _rays(width: int, height: int, camera: Mapping[str, Any],
+          offset: tuple[float, float] = (0.5, 0.5), dtype: npt.DTypeLike = np.float64
           ) -> tuple[int, FloatArray, FloatArray]:
-    """(projectionType, origins, unit directions), view space, shape (H, W, 3)."""
+    """(projectionType, origins, unit directions), view space, shape (H, W, 3): one ray per
+    pixel through the point `offset` (right, down) from its top left corner, in pixels."""
     projection_type = PROJECTIONS.index(camera["projection"])
     aspect = width / height
-    ndc_x = (np.arange(width) + 0.5) / width * 2.0 - 1.0
-    ndc_y = 1.0 - (np.arange(height) + 0.5) / height * 2.0
+    ndc_x = ((np.arange(width) + offset[0]) / width * 2.0 - 1.0).astype(dtype)
+    ndc_y = (1.0 - (np.arange(height) + offset[1]) / height * 2.0).astype(dtype)
     x, y = np.meshgrid(ndc_x, ndc_y)  # (H, W), row 0 at the top
-    origins = np.zeros((height, width, 3))
-    directions = np.zeros((height, width, 3))
+    origins = np.zeros((height, width, 3), dtype)
+    directions = np.zeros((height, width, 3), dtype)
     if projection_type == 0:
         half = math.tan(math.radians(float(camera["fov"])) / 2.0)
         directions[..., 0] = x * half * aspect
@@ -295,7 +299,7 @@ def _intersect(origins: FloatArray, directions: FloatArray, center: FloatArray, 
     disc = b * b - c
     root = np.sqrt(np.maximum(disc, 0.0))
     hit = np.zeros(b.shape, dtype=bool)
-    t = np.zeros(b.shape)
+    t = np.zeros(b.shape, b.dtype)
     for candidate in (b - root, b + root):
         depth = -(origins[..., 2] + candidate * directions[..., 2])
         ok = ~hit & (disc >= 0.0) & (candidate > 0.0) & (depth >= near) & (depth <= far)
@@ -315,42 +319,71 @@ def _erode(mask: BoolArray) -> BoolArray:
     return result
 
 
+def _trace(width: int, height: int, camera: Mapping[str, Any], offset: tuple[float, float],
+           center: FloatArray, radius: float, dtype: np.dtype[Any]
+           ) -> tuple[int, BoolArray, FloatArray, FloatArray, FloatArray]:
+    """One ray per pixel through `offset`: (projectionType, hit (H, W), gPosition and
+    gNormal of the hit pixels (n, 3), facing (H, W): cos(normal, direction to the eye))."""
+    projection_type, origins, directions = _rays(width, height, camera, offset, dtype)
+    hit, t = _intersect(origins, directions, center, radius,
+                        float(camera["near"]), float(camera["far"]))
+    P = origins[hit] + t[hit][:, None] * directions[hit]  # gPosition
+    g_normal = (P - center) / radius  # gNormal
+    facing = np.zeros((height, width), dtype)
+    facing[hit] = _dot(g_normal, -directions[hit])
+    return projection_type, hit, P, g_normal, facing
+
+
 def reference_sphere(width: int, height: int, camera: Mapping[str, Any], center: ArrayLike,
                      radius: float, lights: Sequence[Mapping[str, Any]], ambient: ArrayLike,
-                     shader: str, values: Mapping[str, ArrayLike], background: ArrayLike
+                     shader: str, values: Mapping[str, ArrayLike], background: ArrayLike,
+                     samples: int = 1, dtype: npt.DTypeLike = np.float64
                      ) -> tuple[FloatArray, BoolArray, BoolArray]:
     """Render one sphere (world `center`, `radius`) as the GPU's MainShader would shade it.
 
     Returns (image (H, W, 4), hit (H, W), interior (H, W)): `hit` where a pixel's ray meets
     the sphere, `interior` the hit pixels well inside the silhouette (cos(normal, direction
     to the eye) > 0.3 and all 8 neighbours hit). Pixels that miss hold `background`.
+
+    With `samples` s > 1, each pixel is the mean of an s x s grid of sub-pixel rays (a box
+    filter: at the silhouette, the sphere's area coverage of the pixel blended with the
+    background); `hit` and `interior` stay those of the pixel centers. `dtype` is the float
+    type of the per-pixel arithmetic and of the image: the view matrix, light, material and
+    camera values are computed in float64 and rounded to it, as the renderer uploads them.
     """
+    if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or samples < 1:
+        raise ValueError(f"samples must be a positive integer, got {samples!r}")
+    dt = np.dtype(dtype)
+    if dt.kind != "f":
+        raise ValueError(f"dtype must be a floating point type, got {dt}")
     camera = {**CAMERA_DEFAULTS, **camera}
     view = look_at(camera["position"], camera["target"], camera["up"])
     on = [light for light in lights if light.get("on", True)]  # only lights that are on
     if len(on) > MAX_LIGHTS:
         raise ValueError(f"at most {MAX_LIGHTS} lights are sent, got {len(on)}")
-    view_lights = [_Light(light, view) for light in on]
-    material = material_values(shader, values)
-    ambient_color = _vec(ambient, 4)
-    background_color = _vec(background, 4)
-    view_center = (view @ np.append(_vec(center, 3), 1.0))[:3]
+    view_lights = [_Light(light, view, dt) for light in on]
+    material = {name: value.astype(dt)
+                for name, value in material_values(shader, values).items()}
+    ambient_color = _vec(ambient, 4).astype(dt)
+    background_color = _vec(background, 4).astype(dt)
+    view_center = (view @ np.append(_vec(center, 3), 1.0))[:3].astype(dt)
 
-    projection_type, origins, directions = _rays(width, height, camera)
-    hit, t = _intersect(origins, directions, view_center, float(radius),
-                        float(camera["near"]), float(camera["far"]))
-
-    P = origins[hit] + t[hit][:, None] * directions[hit]  # gPosition
-    g_normal = (P - view_center) / float(radius)  # gNormal
-    V = _view_vector(projection_type, P)
-    N = _shading_normal(g_normal, V)
-    colors = SHADERS[shader](material, P, V, N, view_lights, ambient_color)
-
-    image = np.empty((height, width, 4))
-    image[...] = background_color
-    image[hit] = colors
-
-    facing = np.zeros((height, width))
-    facing[hit] = _dot(g_normal, -directions[hit])  # cos(normal, direction to the eye)
+    image: FloatArray | None = None
+    steps = [(i + 0.5) / samples for i in range(samples)]
+    for offset in [(x, y) for y in steps for x in steps]:
+        projection_type, hit, P, g_normal, facing = _trace(
+            width, height, camera, offset, view_center, float(radius), dt)
+        V = _view_vector(projection_type, P)
+        N = _shading_normal(g_normal, V)
+        colors = SHADERS[shader](material, P, V, N, view_lights, ambient_color)
+        layer = np.empty((height, width, 4), dt)
+        layer[...] = background_color
+        layer[hit] = colors
+        image = layer if image is None else image + layer
+    assert image is not None
+    if samples > 1:
+        image /= samples * samples
+        _, hit, _, _, facing = _trace(width, height, camera, (0.5, 0.5), view_center,
+                                      float(radius), dt)
     interior = _erode(hit) & (facing > INTERIOR_COSINE)
     return image, hit, interior

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from reference import reference_sphere
+from sphere_scene import AMBIENT, BACKGROUND, CAMERAS, LIGHTS, continuous
 
 from wgshlb.gpu.device import NoAdapterError, choose_adapter
 from wgshlb.language.library import Library, load_library
@@ -46,36 +47,13 @@ def sphere_actor(material: Material, position=(0.0, 0.0, 0.0), level: int = SPHE
                        position=position)
 
 
-LIGHTS = [
-    Light(type="point", color=(0.8, 0.7, 0.6, 1.0), position=(-3.0, 3.0, 4.0),
-          falloff="linear", range=0.0),
-    Light(type="spot", color=(0.5, 0.6, 0.9, 1.0), position=(2.0, 1.0, 5.0),
-          direction=(-0.35, -0.2, -1.0), angle=35.0),
-    Light(type="directional", color=(0.3, 0.3, 0.3, 1.0), direction=(1.0, -0.5, -0.3)),
-]
-CAMERAS = {
-    "perspective": Camera(fov=30.0, position=(0.3, 0.5, 6.0), near=0.5, far=50.0),
-    "parallel": Camera(projection="parallel", height=2.6, position=(0.0, 0.0, 6.0)),
-}
-
-
-def continuous(image: np.ndarray) -> np.ndarray:
-    """Pixels whose 3x3 neighbourhood in the reference has no jump (a toon band or spot
-    cone edge): there a sub-pixel shift of the geometry changes the whole value."""
-    padded = np.pad(image, ((1, 1), (1, 1), (0, 0)), mode="edge")
-    windows = np.lib.stride_tricks.sliding_window_view(padded, (3, 3), axis=(0, 1))
-    spread = windows.max(axis=(-2, -1)) - windows.min(axis=(-2, -1))
-    return (spread < 0.1).all(axis=-1)
-
-
 @pytest.mark.parametrize("camera_name", sorted(CAMERAS))
 @pytest.mark.parametrize("shader_name", ["Phong", "OrenNayar", "Toon"])
 def test_matches_float64_reference_within_one_8bit_step(
     renderer: Renderer, library: Library, shader_name: str, camera_name: str
 ) -> None:
     camera = CAMERAS[camera_name]
-    scene = Scene(camera=camera, lights=LIGHTS, ambient=(0.1, 0.1, 0.12, 1.0),
-                  background=(0.0, 0.0, 0.0, 1.0))
+    scene = Scene(camera=camera, lights=LIGHTS, ambient=AMBIENT, background=BACKGROUND)
     material = Material(library.shaders[shader_name])
     frame = renderer.render(scene, [sphere_actor(material)], SIZE, SIZE)
     values = {p.name: material[p.name] for p in material.shader.properties}
