@@ -7,11 +7,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from conftest import require_adapter
 
 from wgshlb.diagnostics import SourceFile
 from wgshlb.glsl.assemble import assemble_fragment
 from wgshlb.glsl.compile import IsolatedCompiler
-from wgshlb.gpu.device import NoAdapterError, choose_adapter
 from wgshlb.language.library import load_library, parse_source
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -19,10 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def compiler() -> Iterator[IsolatedCompiler]:
-    try:
-        choose_adapter()
-    except NoAdapterError as error:
-        pytest.skip(str(error))
+    require_adapter()
     with IsolatedCompiler() as isolated:
         yield isolated
 

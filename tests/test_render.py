@@ -3,17 +3,16 @@ statistics that prove what is skipped."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require_adapter
 from reference import reference_sphere
 from sphere_scene import AMBIENT, BACKGROUND, CAMERAS, LIGHTS, continuous
 
-from wgshlb.gpu.device import NoAdapterError, choose_adapter
-from wgshlb.language.library import Library, load_library
+from wgshlb.language.library import Library
 from wgshlb.material import Material
 from wgshlb.render.renderer import Renderer
 from wgshlb.scene.build import RenderActor
@@ -26,19 +25,8 @@ SIZE = 192
 SPHERE_LEVEL = 6  # 81,920 triangles
 
 
-@pytest.fixture(scope="module")
-def renderer() -> Iterator[Renderer]:
-    try:
-        choose_adapter()
-    except NoAdapterError as error:
-        pytest.skip(str(error))
-    with Renderer(isolate=False) as shared:  # shipped shaders: checked by test_compile
-        yield shared
 
 
-@pytest.fixture(scope="module")
-def library() -> Library:
-    return load_library([ROOT / "assets/shaders"])
 
 
 def sphere_actor(material: Material, position=(0.0, 0.0, 0.0), level: int = SPHERE_LEVEL,
@@ -145,10 +133,7 @@ def test_statistics_prove_the_skipping(renderer: Renderer, library: Library) -> 
 
 
 def test_only_the_shaders_a_scene_uses_are_compiled(library: Library) -> None:
-    try:
-        choose_adapter()
-    except NoAdapterError as error:
-        pytest.skip(str(error))
+    require_adapter()
     with Renderer(isolate=False) as fresh:
         toon = Material(library.shaders["Toon"])
         stats = fresh.render(FLAT_LIGHT, [sphere_actor(toon, level=1)], 16, 16).stats
