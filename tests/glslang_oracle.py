@@ -131,16 +131,16 @@ def compile_count() -> int:
     return _compiles
 
 
-def compile_to_disassembly(source: str) -> str:
-    """`spirv-dis --raw-id` of the Vulkan SPIR-V glslang makes of a fragment shader."""
+def compile_to_disassembly(source: str, stage: str = "frag") -> str:
+    """`spirv-dis --raw-id` of the Vulkan SPIR-V glslang makes of a shader stage."""
     global _compiles
     _compiles += 1
     with tempfile.TemporaryDirectory(prefix="glslang-oracle-") as folder:
-        frag = Path(folder) / "blocks.frag"
+        frag = Path(folder) / f"blocks.{stage}"
         spv = Path(folder) / "blocks.spv"
         frag.write_text(source)
         try:
-            _run(["glslangValidator", "-V", "-S", "frag", str(frag), "-o", str(spv)],
+            _run(["glslangValidator", "-V", "-S", stage, str(frag), "-o", str(spv)],
                  "glslangValidator")
         except GlslangError as error:
             raise GlslangError(f"{error}\n--- shader ---\n{source}") from None
@@ -151,7 +151,8 @@ def compile_to_disassembly(source: str) -> str:
 class Disassembly:
     """The names, decorations and struct types of one `spirv-dis --raw-id` text."""
 
-    struct_ids: dict[str, str]  # struct name -> result id
+    struct_ids: dict[str, list[str]]  # name -> result ids (a local copy of a block
+    #                                    struct is another, undecorated type)
     member_names: dict[str, dict[int, str]]
     member_decorations: dict[tuple[str, int], dict[str, int]]
     array_strides: dict[str, int]
@@ -159,9 +160,9 @@ class Disassembly:
 
     @classmethod
     def parse(cls, text: str) -> Disassembly:
-        struct_ids: dict[str, str] = {}
+        struct_ids: dict[str, list[str]] = {}
         for match in _NAME.finditer(text):
-            struct_ids.setdefault(match[2], match[1])
+            struct_ids.setdefault(match[2], []).append(match[1])
         member_names: dict[str, dict[int, str]] = {}
         for match in _MEMBER_NAME.finditer(text):
             member_names.setdefault(match[1], {})[int(match[2])] = match[3]
@@ -176,9 +177,11 @@ class Disassembly:
 
     def struct_layout(self, name: str) -> dict[str, GlslangMember]:
         """Each member of struct or block `name`, by member name, in declaration order."""
-        struct = self.struct_ids.get(name)
-        if struct is None or struct not in self.struct_members:
-            raise GlslangError(f"struct {name} is missing from the SPIR-V")
+        laid_out = [i for i in self.struct_ids.get(name, [])
+                    if i in self.struct_members and (i, 0) in self.member_decorations]
+        if not laid_out:
+            raise GlslangError(f"struct {name} with offsets is missing from the SPIR-V")
+        struct = laid_out[0]
         names = self.member_names.get(struct, {})
         layout: dict[str, GlslangMember] = {}
         for position, member_type in enumerate(self.struct_members[struct]):
