@@ -202,6 +202,14 @@ def test_every_error_of_a_file_is_reported() -> None:
     assert sorted(d.line for d in diagnostics) == [3, 5]
 
 
+def test_a_misspelt_shader_keyword_gives_one_message() -> None:
+    text = (CORPUS / "annex_b.shlb").read_text().replace("Shader OrenNayar", "hader OrenNayar")
+    text += "\nShader After { " + MAIN + " x }\n"
+    _, diagnostics = parse_text(text)
+    assert [(d.line, d.col) for d in diagnostics] == [(1, 1), (43, 68)]
+    assert diagnostics[0].message == "expected 'Shader', found 'hader'"
+
+
 def test_diagnostic_format_has_source_line_and_caret() -> None:
     _, diagnostics = parse_text("Shader A {\n  Property {\n    vec5 v\n  }\n  " + MAIN + "\n}",
                                 "shaders/a.shlb")

@@ -62,12 +62,13 @@ class ParseCache:
         self.misses += 1
         result = check_file(source)
         try:
+            data = pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL)
             entry.parent.mkdir(parents=True, exist_ok=True)
             with tempfile.NamedTemporaryFile(dir=entry.parent, delete=False) as temporary:
-                pickle.dump(result, temporary, protocol=pickle.HIGHEST_PROTOCOL)
+                temporary.write(data)
             os.replace(temporary.name, entry)  # atomic: a reader never sees half a file
-        except OSError:
-            pass  # a read-only cache folder only costs speed
+        except (OSError, RecursionError):
+            pass  # a read-only cache folder, or a result too deep to store, costs only speed
         return result
 
     def report(self) -> str:

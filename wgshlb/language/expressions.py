@@ -69,7 +69,8 @@ def _construct(call: Call, args: list[Value]) -> Value:
             n = value_type.rows
             diagonal = tuple(floats[0] if c == r else 0.0 for c in range(n) for r in range(n))
             return Value(diagonal, "float")
-        return Value(flat.components * value_type.components, flat.kind)
+        fill = floats if kind == "float" else flat.components
+        return Value(fill * value_type.components, kind)
     if count != value_type.components:
         raise EvaluationError(
             call.offset,

@@ -63,6 +63,8 @@ _TERMINAL_WORDS = {
 
 
 _MAX_SYNTAX_ERRORS = 20
+_OUTSIDE_SHADERS = {"SHADER", "$END"}
+_SHADER_LINE = re.compile(r"^[ \t]*Shader\b", re.M)
 # Characters a token outside method bodies can begin with.
 _TOKEN_STARTS = frozenset("{}()[],+-*/%._" + string.ascii_letters + string.digits)
 _COMMENT = re.compile(r"//[^\n]*|/\*(?:.|\n)*?\*/")
@@ -128,26 +130,41 @@ def parse(source: SourceFile) -> tuple[list[ShaderDecl], list[Diagnostic]]:
 
     After an error the offending line is blanked (positions stay valid) and the text is
     parsed again: one message a line, and the lines after a mistake still get checked.
+    Outside any shader, everything up to the next `Shader` line is blanked at once.
     """
     diagnostics: list[Diagnostic] = []
     text = source.text
+    previous_outside = False
     while True:
         try:
             tree = _lark().parse(text)
         except UnexpectedInput as error:
             diagnostic = _syntax_diagnostic(source, error)
-            diagnostics.append(diagnostic)
+            # Outside any shader, the lines after a bad one (`hader X {`) all fail alike:
+            # one message says it.
+            outside = set(getattr(error, "expected", ())) <= _OUTSIDE_SHADERS
+            if not (outside and previous_outside):
+                diagnostics.append(diagnostic)
+            previous_outside = outside
             line_start = source.offset_of(diagnostic.line, 1)
             line_end = text.find("\n", line_start)
             line_end = len(text) if line_end < 0 else line_end
+            if outside:  # skip to the next line that starts a shader
+                next_shader = _SHADER_LINE.search(text, line_end)
+                line_end = next_shader.start() if next_shader else len(text)
             at_end = "end of file" in diagnostic.message
             if at_end or len(diagnostics) >= _MAX_SYNTAX_ERRORS:
                 return [], diagnostics
-            text = text[:line_start] + " " * (line_end - line_start) + text[line_end:]
+            blanked = re.sub(r"[^\n]", " ", text[line_start:line_end])  # keep the lines
+            text = text[:line_start] + blanked + text[line_end:]
             continue
         if diagnostics:
             return [], diagnostics
-        return [_shader(node) for node in tree.children], diagnostics
+        try:
+            return [_shader(node) for node in tree.children], diagnostics
+        except _TooDeep as error:
+            return [], [at(source, error.offset, "expression nested too deeply (more than "
+                                                 f"{MAX_EXPRESSION_DEPTH} levels)")]
 
 
 def _shader(node: Tree) -> ShaderDecl:
@@ -217,9 +234,22 @@ def _number(token: Token) -> Number:
     return Number(float(text.rstrip("fF")), text, token.start_pos)
 
 
-def _expr(node: Tree | Token) -> Expr:
+MAX_EXPRESSION_DEPTH = 100
+
+
+class _TooDeep(Exception):
+    def __init__(self, offset: int) -> None:
+        super().__init__(offset)
+        self.offset = offset
+
+
+def _expr(node: Tree | Token, depth: int = 0) -> Expr:
+    """The expression tree of a parse node. Its depth is bounded, since evaluating,
+    printing and caching expressions all recurse through it."""
     if isinstance(node, Token):  # only reached through the `?expr` inlining of literals
         return _number(node)
+    if depth > MAX_EXPRESSION_DEPTH:
+        raise _TooDeep(node.meta.start_pos)
     match node.data:
         case "int_literal" | "float_literal":
             return _number(node.children[0])
@@ -228,11 +258,13 @@ def _expr(node: Tree | Token) -> Expr:
             return Reference(str(token), token.start_pos)
         case "call":
             name, args = node.children
-            return Call(str(name), tuple(_expr(a) for a in args.children), name.start_pos)
+            return Call(str(name), tuple(_expr(a, depth + 1) for a in args.children),
+                        name.start_pos)
         case "negate":
             sign, operand = node.children
-            return Negate(_expr(operand), str(sign), sign.start_pos)
+            return Negate(_expr(operand, depth + 1), str(sign), sign.start_pos)
         case "binary":
             left, op, right = node.children
-            return Binary(str(op), _expr(left), _expr(right), node.meta.start_pos)
+            return Binary(str(op), _expr(left, depth + 1), _expr(right, depth + 1),
+                          node.meta.start_pos)
     raise ValueError(f"unknown expression node {node.data}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from wgshlb.diagnostics import Diagnostic, SourceFile, at
 from wgshlb.language.expressions import EvaluationError, Value, evaluate
 from wgshlb.language.model import (
@@ -18,6 +20,7 @@ from wgshlb.language.model import (
 from wgshlb.language.parser import PropertyDecl, ShaderDecl
 from wgshlb.language.reserved import reserved_reason
 from wgshlb.language.types import TYPES, PropertyType, ValueType
+from wgshlb.layout.block import layout_block
 
 # Types a method signature may use besides the property types.
 _SIGNATURE_TYPES = frozenset(
@@ -28,6 +31,8 @@ _SIGNATURE_TYPES = frozenset(
     | set(TYPES)
 )
 _PARAMETER_QUALIFIERS = frozenset({"in", "out", "inout", "const"})
+MAX_ARRAY_LENGTH = 4096  # a std140 array element takes 16 bytes at least ...
+MAX_BLOCK_SIZE = 65536  # ... and WebGPU's maxUniformBufferBindingSize is 64 KiB
 
 
 def _default_value(value_type: ValueType) -> tuple[float, ...]:
@@ -65,32 +70,47 @@ class _ShaderChecker:
         if not isinstance(error, _AlreadyReported):
             self.error(error.offset, error.message)
 
-    def check_cycles(self) -> None:
-        """Report properties whose defaults or bounds name each other in a loop."""
+    def dependency_order(self) -> list[str]:
+        """Property names, each after the properties its default and bounds name (Kahn's
+        algorithm: no recursion, however long the chain). Properties in a cycle are
+        reported once per cycle and left out, as are those depending on them."""
         graph = {
-            name: [r.name for e in (decl.initializer or []) + (decl.range or [])
-                   for r in references(e) if r.name in self.decls]
+            name: {r.name for e in (decl.initializer or []) + (decl.range or [])
+                   for r in references(e) if r.name in self.decls}
             for name, decl in self.decls.items()
         }
-        state: dict[str, int] = {}  # 1 on the DFS path, 2 done
-
-        def visit(name: str, path: list[str]) -> None:
-            state[name] = 1
-            for dependency in graph[name]:
-                if state.get(dependency) == 1:
-                    cycle = path[path.index(dependency):] + [dependency]
-                    self.failed.update(cycle)
-                    self.error(
-                        self.decls[dependency].name_offset,
-                        f"properties depend on each other: {' -> '.join(cycle)}",
-                    )
-                elif dependency not in state:
-                    visit(dependency, path + [dependency])
-            state[name] = 2
-
-        for name in graph:
-            if name not in state:
-                visit(name, [name])
+        waiting = {name: len(dependencies) for name, dependencies in graph.items()}
+        dependents: dict[str, list[str]] = {name: [] for name in graph}
+        for name, dependencies in graph.items():
+            for dependency in dependencies:
+                dependents[dependency].append(name)
+        ready = [name for name in graph if not waiting[name]]
+        order: list[str] = []
+        while ready:
+            name = ready.pop()
+            order.append(name)
+            for dependent in dependents[name]:
+                waiting[dependent] -= 1
+                if not waiting[dependent]:
+                    ready.append(dependent)
+        blocked = [name for name in graph if waiting[name]]
+        self.failed.update(blocked)
+        reported: set[str] = set()
+        for start in blocked:
+            path, node = [start], start
+            while True:  # follow blocked dependencies until one repeats: a cycle
+                node = min(d for d in graph[node] if waiting[d])
+                if node in path or node in reported:
+                    break
+                path.append(node)
+            if node in reported:
+                reported.update(path)
+                continue
+            cycle = path[path.index(node):] + [node]
+            reported.update(path)
+            self.error(self.decls[cycle[0]].name_offset,
+                       f"properties depend on each other: {' -> '.join(cycle)}")
+        return order
 
     # --- properties ---
 
@@ -120,6 +140,11 @@ class _ShaderChecker:
                 self.failed.add(decl.name)
                 self.error(decl.array_offset, "an array needs at least one element")
                 return
+            if decl.array_length > MAX_ARRAY_LENGTH:
+                self.failed.add(decl.name)
+                self.error(decl.array_offset, f"an array in a uniform block holds at most "
+                                              f"{MAX_ARRAY_LENGTH} elements")
+                return
             length = decl.array_length
         self.types[decl.name] = PropertyType(element, length)
 
@@ -144,8 +169,9 @@ class _ShaderChecker:
         value: Value | None
         try:
             if decl.initializer is None:
+                kind = {"float": "float", "bool": "bool"}.get(prop_type.element.scalar, "int")
                 value = Value(_default_value(prop_type.element) * max(prop_type.array_length, 1),
-                              prop_type.element.scalar)
+                              kind)
             else:
                 parts = [self._evaluate(e) for e in decl.initializer]
                 value = self.shape_default(decl, prop_type, parts)
@@ -208,6 +234,9 @@ class _ShaderChecker:
         if "bool" in kinds:
             self.error(offset, f"default of {prop_type.shlb} '{decl.name}' must be numbers")
             return None
+        if not all(math.isfinite(c) for c in components):
+            self.error(offset, f"default of '{decl.name}' is not finite")
+            return None
         return Value(tuple(float(c) for c in components), "float")
 
     def bound(self, expr: Expr) -> Bound | None:
@@ -218,6 +247,9 @@ class _ShaderChecker:
             return None
         if not value.is_scalar or value.kind == "bool":
             self.error(expr.offset, "a range bound must be a single number")
+            return None
+        if not math.isfinite(value.components[0]):
+            self.error(expr.offset, "a range bound must be finite")
             return None
         return Bound(float(value.components[0]), expr)
 
@@ -332,8 +364,16 @@ class _ShaderChecker:
     def run(self) -> Shader | None:
         for decl in self.decl.properties:
             self.declare(decl)
-        self.check_cycles()
+        for name in self.dependency_order():  # so no default is evaluated by recursion
+            if name in self.types:
+                self.evaluate_default(name)
         properties = [p for p in (self.build_property(d) for d in self.decl.properties) if p]
+        if not self.diagnostics:
+            size = layout_block(properties).size
+            if size > MAX_BLOCK_SIZE:
+                self.error(self.decl.name_offset,
+                           f"the material block of '{self.decl.name}' needs {size} bytes; "
+                           f"WebGPU guarantees {MAX_BLOCK_SIZE} for a uniform buffer")
         seen: dict[str, Function] = {}
         for function in self.decl.functions:
             self.check_function(function, seen)
