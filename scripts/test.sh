@@ -2,7 +2,12 @@
 # Sets up what is missing (plus the layout oracle's compilers), then runs every check.
 source "$(dirname "$0")/setup.sh" glslang-tools spirv-tools
 
+# atheris (coverage-guided fuzzing) where the registry has a build for this machine;
+# without it the fuzz tests' atheris pass is skipped with that reason printed.
+python -c "import atheris" 2>/dev/null || python -m pip install -q atheris 2>/dev/null \
+    || echo "setup: atheris does not install here; its fuzz pass will be skipped"
+
 echo "== ruff"
 ruff check wgshlb tests scripts
 echo "== pytest"
-python -m pytest -q -p no:cacheprovider "$@"
+python -m pytest -q -rs -p no:cacheprovider "$@"
