@@ -22,11 +22,15 @@ def _adapter_name(adapter: wgpu.GPUAdapter) -> str:
 
 
 def choose_adapter() -> wgpu.GPUAdapter:
-    """WGSHLB_ADAPTER (a substring of the name) picks one; else hardware before CPU."""
+    """A Vulkan adapter: WGSHLB_ADAPTER (a substring of the name) picks one; else
+    hardware before CPU (lavapipe)."""
     try:
-        adapters = wgpu.gpu.enumerate_adapters_sync()
+        found = wgpu.gpu.enumerate_adapters_sync()
     except RuntimeError as error:
         raise NoAdapterError(INSTALL_HINT) from error
+    # Vulkan only: without a Vulkan driver wgpu offers an OpenGL adapter, on which the
+    # renderer's float targets are not renderable.
+    adapters = [a for a in found if a.info.get("backend_type") == "Vulkan"]
     if not adapters:
         raise NoAdapterError(INSTALL_HINT)
     wanted = os.environ.get("WGSHLB_ADAPTER", "").strip().lower()
