@@ -38,10 +38,5 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     echo "$want" > "$stamp"
 fi
 
-# Mesa's WSI warns on every process without a runtime dir; headless runs need none.
-if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "$XDG_RUNTIME_DIR" ]; then
-    export XDG_RUNTIME_DIR="${TMPDIR:-/tmp}/wgshlb-runtime-$(id -u)"
-    mkdir -p -m 0700 "$XDG_RUNTIME_DIR"
-fi
 export PATH="$VENV/bin:$PATH"
 cd "$ROOT"

@@ -1,5 +1,5 @@
-"""`wgshlb render --check-nan` names the material that produced NaN or Inf, and finds
-none in the shipped scenes."""
+"""`wgshlb render` on user shaders: --check-nan names the material that produced NaN or
+Inf and finds none in the shipped scenes; a shader that aborts naga is a diagnostic."""
 
 from __future__ import annotations
 
@@ -40,3 +40,15 @@ def test_shipped_scenes_have_no_nan(tmp_path: Path, name: str) -> None:
     result = render_check(ROOT / "assets/scenes" / name, tmp_path)
     assert result.returncode == 0, result.stderr
     assert "no NaN or Inf" in result.stdout
+
+
+def test_shader_that_aborts_naga_is_reported_by_render(tmp_path: Path) -> None:
+    scene = ROOT / "tests/crash_scene/scene.toml"
+    result = subprocess.run(
+        [sys.executable, "-m", "wgshlb.cli", "render", str(scene), "-o", str(tmp_path / "x.png")],
+        cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 1
+    crash = ROOT / "tests/crash_scene/crash.shlb"
+    assert result.stderr.startswith(f"{crash}:11:13: error: argument 1 of 'setIt' is an "
+                                    "out/inout parameter given 'p.y'")
+    assert "Traceback" not in result.stderr and not (tmp_path / "x.png").exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 
 import wgpu
 
@@ -21,9 +22,21 @@ def _adapter_name(adapter: wgpu.GPUAdapter) -> str:
     return f"{info.get('device', '')} {info.get('description', '')}".strip()
 
 
+def _quiet_mesa() -> None:
+    """Mesa's WSI prints "XDG_RUNTIME_DIR is invalid" for every adapter it opens when the
+    variable is unset, as on servers and in CI; offscreen rendering needs no such folder,
+    so give it an empty private one."""
+    current = os.environ.get("XDG_RUNTIME_DIR", "")
+    if not current or not os.path.isdir(current):
+        folder = os.path.join(tempfile.gettempdir(), f"wgshlb-runtime-{os.getuid()}")
+        os.makedirs(folder, mode=0o700, exist_ok=True)
+        os.environ["XDG_RUNTIME_DIR"] = folder
+
+
 def choose_adapter() -> wgpu.GPUAdapter:
     """A Vulkan adapter: WGSHLB_ADAPTER (a substring of the name) picks one; else
     hardware before CPU (lavapipe)."""
+    _quiet_mesa()
     try:
         found = wgpu.gpu.enumerate_adapters_sync()
     except RuntimeError as error:
