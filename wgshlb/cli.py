@@ -161,6 +161,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     if width < 1 or height < 1:
         raise UsageError(f"--size must be positive, got {width} {height}")
     with Renderer() as renderer:
+        largest = renderer.device.limits["max-texture-dimension-2d"]
+        if max(width, height) > largest:
+            raise UsageError(f"--size {width} {height}: this adapter's images are at most "
+                             f"{largest} pixels a side")
         frame = renderer.render(built.file.scene, built.actors, width, height, args.msaa)
         reports = (check_non_finite(renderer, built.file.scene, built.actors, built.materials,
                                     width, height) if args.check_nan else [])
