@@ -17,11 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 import wgpu
+from conftest import require_adapter
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wgshlb.diagnostics import SourceFile
 from wgshlb.glsl.assemble import converted_name, material_declarations
+from wgshlb.gpu.device import request_device
 from wgshlb.language.library import parse_source
 from wgshlb.language.model import Shader
 from wgshlb.language.types import TYPES, ValueType
@@ -240,14 +242,8 @@ class Readback:
 
 @pytest.fixture(scope="module")
 def readback() -> Readback:
-    try:
-        adapter = wgpu.gpu.request_adapter_sync(power_preference="high-performance")
-    except RuntimeError as error:
-        print(f"no Vulkan adapter: {error}")
-        adapter = None
-    if adapter is None:
-        pytest.skip("no Vulkan adapter: install mesa-vulkan-drivers")
-    return Readback(adapter.request_device_sync())
+    require_adapter()
+    return Readback(request_device())
 
 
 # --- Checks ------------------------------------------------------------------------------
