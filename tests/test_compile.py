@@ -80,6 +80,17 @@ def test_naga_abort_is_survived_and_located(compiler: IsolatedCompiler) -> None:
     assert compiler.compile(fine) == []  # a fresh worker took over
 
 
+def test_naga_abort_on_a_template_function_is_located(compiler: IsolatedCompiler) -> None:
+    text = (
+        "Shader LV {\n  Method {\n    color MainShader() {\n      vec3 L;\n"
+        "      float ds[2];\n      lightVector(0, gPosition, L, ds[1]);\n"
+        "      return vec4(L, ds[1]);\n    }\n  }\n}\n"
+    )
+    (diagnostic,) = compile_text(compiler, text)
+    assert (diagnostic.line, diagnostic.col) == (6, 7)
+    assert "argument 4 of 'lightVector'" in diagnostic.message
+
+
 def test_bool_and_mat2_reach_method_code_as_declared(compiler: IsolatedCompiler) -> None:
     text = (
         "Shader Converted {\n  Property {\n    bool on {true}\n    bool flags[3]\n"

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import re
+from functools import cache
 
 from wgshlb.diagnostics import Diagnostic, at
 from wgshlb.glsl.assemble import AssembledShader
-from wgshlb.language.model import Function, Shader
+from wgshlb.glsl.templates import TEMPLATE_NAMES, template_text
+from wgshlb.language.model import Shader
 
 _PARSE_ERROR = re.compile(
     r"Error \{ kind: (?P<kind>.*?), meta: Span \{ start: (?P<start>\d+), end: (?P<end>\d+) \} \}"
@@ -104,8 +106,21 @@ def _split_arguments(text: str) -> list[str]:
     return [a.strip() for a in arguments]
 
 
-# Template functions with out parameters, by parameter index.
-_TEMPLATE_OUT_PARAMETERS = {"lightVector": {2, 3}}
+_SIGNATURE = re.compile(r"^\w+\s+(\w+)\s*\(([^)]*)\)\s*\{", re.M)
+_CALL = re.compile(r"\b(\w+)\s*\(")
+
+
+@cache
+def _template_out_parameters() -> dict[str, set[int]]:
+    """The template functions with out/inout parameters (lightVector...), by index."""
+    outs = {}
+    for name in TEMPLATE_NAMES:
+        for match in _SIGNATURE.finditer(template_text(name)):
+            parameters = [p.split() for p in match[2].split(",") if p.strip()]
+            indices = {i for i, words in enumerate(parameters) if {"out", "inout"} & set(words)}
+            if indices:
+                outs[match[1]] = indices
+    return outs
 
 
 def out_argument_hazard(shader: Shader) -> Diagnostic:
@@ -115,7 +130,7 @@ def out_argument_hazard(shader: Shader) -> Diagnostic:
     passed to an out or inout parameter; the compile runs in a separate process so this
     cannot take the caller down, and this points the user at the call.
     """
-    outs = dict(_TEMPLATE_OUT_PARAMETERS)
+    outs = dict(_template_out_parameters())
     for function in shader.functions:
         indices = {i for i, p in enumerate(function.parameters)
                    if {"out", "inout"} & set(p.qualifiers)}
@@ -123,15 +138,13 @@ def out_argument_hazard(shader: Shader) -> Diagnostic:
             outs[function.name] = indices
     text = shader.source.text
     for function in shader.functions:
-        body: Function = function
-        for call in re.finditer(r"\b(\w+)\s*\(", text[body.body_offset : body.end]):
+        for call in _CALL.finditer(text, function.body_offset, function.end):
             if call[1] not in outs:
                 continue
-            start = body.body_offset + call.end()
-            arguments = _split_arguments(text[start : body.end])
+            arguments = _split_arguments(text[call.end() : function.end])
             for index in outs[call[1]]:
                 if index < len(arguments) and re.search(r"[.\[]", arguments[index]):
-                    return at(shader.source, body.body_offset + call.start(), (
+                    return at(shader.source, call.start(), (
                         f"argument {index + 1} of '{call[1]}' is an out/inout parameter "
                         f"given '{arguments[index]}': naga aborts on a struct member, array "
                         "element or swizzle there (gfx-rs/wgpu#4540); pass a local variable "
