@@ -13,7 +13,7 @@ from PIL import Image
 
 from wgshlb.diagnostics import DiagnosticError, SourceFile
 from wgshlb.scene.build import build_scene
-from wgshlb.scene.scene_file import load_scene, parse_scene, scene_to_toml
+from wgshlb.scene.scene_file import load_scene, parse_scene, save_scene, scene_to_toml
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = sorted((ROOT / "assets/scenes").glob("*.toml"))
@@ -31,6 +31,18 @@ def test_shipped_scenes_load_and_round_trip(path: Path) -> None:
     again = parse_scene(SourceFile("again.toml", scene_to_toml(file.scene)))
     assert not again.diagnostics
     assert again.scene == file.scene
+
+
+def test_save_scene_writes_what_load_scene_reads(tmp_path: Path) -> None:
+    file = load_scene(ROOT / "assets/scenes/shared.toml")
+    file.scene.actors[0].visible = False
+    file.scene.materials["red"].values["Shine"] = 12.5
+    file.scene.shaders = [str(ROOT / "assets/shaders")]
+    path = tmp_path / "saved.toml"
+    save_scene(file.scene, path)
+    again = load_scene(path)
+    assert again.scene == file.scene
+    assert build_scene(again).materials["red"]["Shine"].item() == 12.5
 
 
 def write_scene(tmp_path: Path, text: str) -> Path:

@@ -8,22 +8,14 @@ from dataclasses import dataclass, field
 
 @dataclass
 class SourceFile:
-    """A .shlb file's text with position lookups by character or UTF-8 byte offset."""
+    """A source file's text with line and column lookups by character offset."""
 
     path: str
     text: str
     _line_starts: list[int] = field(init=False, repr=False)
-    _byte_line_starts: list[int] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._line_starts = [0]
-        self._byte_line_starts = [0]
-        byte = 0
-        for i, ch in enumerate(self.text):
-            byte += len(ch.encode("utf-8"))
-            if ch == "\n":
-                self._line_starts.append(i + 1)
-                self._byte_line_starts.append(byte)
+        self._line_starts = [0] + [i + 1 for i, ch in enumerate(self.text) if ch == "\n"]
 
     def position(self, offset: int) -> tuple[int, int]:
         """1-based (line, column) of a character offset."""
@@ -34,12 +26,6 @@ class SourceFile:
     def offset_of(self, line: int, col: int) -> int:
         """Character offset of a 1-based (line, column)."""
         return self._line_starts[line - 1] + col - 1
-
-    def byte_offset(self, offset: int) -> int:
-        """UTF-8 byte offset of a character offset."""
-        line, col = self.position(offset)
-        start = self._line_starts[line - 1]
-        return self._byte_line_starts[line - 1] + len(self.text[start:offset].encode("utf-8"))
 
     def line_text(self, line: int) -> str:
         start = self._line_starts[line - 1]

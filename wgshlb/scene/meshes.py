@@ -94,10 +94,6 @@ class MeshData:
     def vertex_count(self) -> int:
         return int(self.positions.shape[0])
 
-    @property
-    def triangle_count(self) -> int:
-        return int(self.indices.size // 3)
-
     def vertices(self) -> np.ndarray:
         """The interleaved vertex buffer (:data:`VERTEX_DTYPE`), color opaque white."""
         out = np.empty(self.vertex_count, dtype=VERTEX_DTYPE)
