@@ -165,6 +165,7 @@ def main() -> None:
     if isinstance(pygfx, str):
         print(f"pygfx: {pygfx}")
     culling_and_instancing(renderer, args.size, args.frames)
+    bind_group_cost(renderer, args.size, args.frames)
 
 
 def culling_and_instancing(renderer: Renderer, size: int, frames: int) -> None:
@@ -189,6 +190,24 @@ def culling_and_instancing(renderer: Renderer, size: int, frames: int) -> None:
             print(f"{mode:>9} {visible:>8} | {total * 1000:>9.2f} {stats.draws:>6} "
                   f"{stats.actors_culled:>7} {stats.instanced_groups:>9} "
                   f"{stats.bytes_uploaded:>10}", flush=True)
+
+
+def bind_group_cost(renderer: Renderer, size: int, frames: int) -> None:
+    """Where the GPU time of 1,000 distinct materials goes: the same 1,000 draws replayed
+    with their 1,000 material bind groups, and with only the first one bound."""
+    scene, actors = grid_scene(1000, False)
+    plan = renderer.prepare(scene, actors, size, size)
+    switching = median(lambda: bare_frame(renderer, plan), frames)
+    groups = [draw.bind_group for draw in plan.draws]
+    for draw in plan.draws[1:]:
+        draw.bind_group = None
+    one_group = median(lambda: bare_frame(renderer, plan), frames)
+    for draw, group in zip(plan.draws, groups, strict=True):
+        draw.bind_group = group
+    print(f"\n1,000 draws of distinct materials, bare loop ({size}x{size}): "
+          f"{switching * 1000:.2f} ms with a bind-group switch per draw, "
+          f"{one_group * 1000:.2f} ms with one group bound: "
+          f"{(switching - one_group) / len(groups) * 1e6:.1f} us per switch")
 
 
 if __name__ == "__main__":
