@@ -101,6 +101,15 @@ def test_omitted_defaults_and_ranges() -> None:
     assert values["r"][0] == (1.0, 0.0, 0.0, 1.0)
 
 
+def test_void_parameter_list_means_no_parameters() -> None:
+    shader = only_shader("Shader V { Method { float f(void) { return 0.5; }\n"
+                         "color MainShader(void) { return vec4(f()); } } }")
+    assert [len(f.parameters) for f in shader.functions] == [0, 0]
+    _, diagnostics = parse_text("Shader V { Method { float f(void, int x) { return 0.5; } "
+                                + MAIN[9:-2] + " } }")
+    assert [d.message for d in diagnostics] == ["a parameter needs a type and a name"]
+
+
 def test_single_bound_range_is_zero_to_max() -> None:
     shader = only_shader("Shader R { Property { float f {2} (4) } " + MAIN + " }")
     prop_range = shader.property("f").range

@@ -201,7 +201,10 @@ def _property(node: Tree) -> PropertyDecl:
 def _function(node: Tree) -> Function:
     return_type, name, *rest = node.children
     parameters: list[Parameter] = []
-    if rest[0].data == "params":
+    # `f(void)` is GLSL for no parameters.
+    only_void = rest[0].data == "params" and [
+        [str(c) for c in p.children] for p in rest[0].children] == [["void"]]
+    if rest[0].data == "params" and not only_void:
         for param in rest[0].children:
             names = [c for c in param.children if isinstance(c, Token)]
             arrays = [c for c in param.children if isinstance(c, Tree)]
