@@ -247,6 +247,13 @@ def test_duplicate_shader_name_after_an_invalid_shader_in_one_file() -> None:
     assert "duplicate shader name 'Same' (first defined at case.shlb:1:1)" in diagnostics[1].message
 
 
+def test_utf8_byte_order_mark_is_not_text(tmp_path: Path) -> None:
+    path = tmp_path / "bom.shlb"
+    path.write_bytes(b"\xef\xbb\xbfShader Bom { " + MAIN.encode() + b" }\n")
+    library = load_library([path])
+    assert not library.diagnostics and list(library.shaders) == ["Bom"]
+
+
 def test_file_that_is_not_utf8(tmp_path: Path) -> None:
     path = tmp_path / "latin1.shlb"
     path.write_bytes(b"Shader A {\n  // caf\xe9\n  " + MAIN.encode() + b"\n}\n")

@@ -31,7 +31,8 @@ def read_source(path: Path) -> SourceFile | Diagnostic:
     except OSError as error:
         return Diagnostic(str(path), 1, 1, f"cannot read file: {error.strerror}")
     try:
-        return SourceFile(str(path), data.decode("utf-8"))
+        # utf-8-sig: a byte-order mark, as some Windows editors write, is not part of the text.
+        return SourceFile(str(path), data.decode("utf-8-sig"))
     except UnicodeDecodeError as error:
         line = data.count(b"\n", 0, error.start) + 1
         line_start = data.rfind(b"\n", 0, error.start) + 1
