@@ -302,7 +302,7 @@ def parse_scene(source: SourceFile) -> SceneFile:
 def load_scene(path: Path) -> SceneFile:
     """Read and parse a scene file; raises DiagnosticError for any error."""
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is not TOML
     except (OSError, UnicodeDecodeError) as error:
         reason = error.strerror if isinstance(error, OSError) else "not UTF-8 text"
         raise DiagnosticError([Diagnostic(str(path), 1, 1, f"cannot read scene: {reason}")]) \
