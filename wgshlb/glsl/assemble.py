@@ -15,7 +15,6 @@ from wgshlb.layout.block import BlockLayout, MemberLayout, layout_block
 
 _PLACEHOLDER = re.compile(r"\$(\w+)")
 _MATERIAL_MEMBER = re.compile(r"\bmaterial\s*\.\s*(\w+)")
-_CALL = re.compile(r"\b(\w+)\s*\(")
 
 
 @dataclass(frozen=True)
@@ -179,7 +178,6 @@ def _definition_order(shader: Shader) -> list[Function]:
     """Functions with every callee before its callers: naga's GLSL frontend does not
     resolve forward declarations, and Method blocks may come in any order."""
     by_name = {f.name: f for f in shader.functions}
-    text = shader.source.text
     ordered: list[Function] = []
     visiting: set[str] = set()
 
@@ -187,7 +185,7 @@ def _definition_order(shader: Shader) -> list[Function]:
         if function in ordered or function.name in visiting:
             return  # done, or recursion (which GLSL forbids; naga will say so)
         visiting.add(function.name)
-        for call in _CALL.finditer(text, function.body_offset, function.end):
+        for call in function.calls(shader.source):
             if call[1] in by_name and call[1] != function.name:
                 visit(by_name[call[1]])
         visiting.discard(function.name)

@@ -107,7 +107,6 @@ def _split_arguments(text: str) -> list[str]:
 
 
 _SIGNATURE = re.compile(r"^\w+\s+(\w+)\s*\(([^)]*)\)\s*\{", re.M)
-_CALL = re.compile(r"\b(\w+)\s*\(")
 
 
 @cache
@@ -138,7 +137,7 @@ def out_argument_hazard(shader: Shader) -> Diagnostic:
             outs[function.name] = indices
     text = shader.source.text
     for function in shader.functions:
-        for call in _CALL.finditer(text, function.body_offset, function.end):
+        for call in function.calls(shader.source):
             if call[1] not in outs:
                 continue
             arguments = _split_arguments(text[call.end() : function.end])

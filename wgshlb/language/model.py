@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 from wgshlb.diagnostics import SourceFile
 from wgshlb.language.types import PropertyType
+
+_CALL = re.compile(r"\b(\w+)\s*\(")
 
 # --- constant expressions (kept as trees so symbolic bounds and printing back work) ---
 
@@ -143,6 +147,10 @@ class Function:
 
     def source_text(self, source: SourceFile) -> str:
         return source.text[self.start : self.end]
+
+    def calls(self, source: SourceFile) -> Iterator[re.Match[str]]:
+        """Each `name(` in the body; group 1 is the name, end() the opening parenthesis."""
+        return _CALL.finditer(source.text, self.body_offset, self.end)
 
 
 @dataclass

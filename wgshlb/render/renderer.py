@@ -25,6 +25,7 @@ from wgshlb.render.frame_data import (
     camera_record,
     frustum_planes,
     lights_record,
+    lights_sent,
     look_at,
     model_matrices,
     projection_matrix,
@@ -314,7 +315,7 @@ class Renderer:
         self._upload_actors(actor_records(view, models), stats)
         frame = camera_record(camera, view, projection).tobytes() + \
             lights_record(scene, view).tobytes()
-        stats.lights_sent = int(np.frombuffer(frame, "<i4", 1, CAMERA_DTYPE.itemsize + 16)[0])
+        stats.lights_sent = len(lights_sent(scene))
         if frame != self._frame_bytes:
             self.device.queue.write_buffer(self._camera_buffer, 0, frame[:CAMERA_DTYPE.itemsize])
             self.device.queue.write_buffer(self._lights_buffer, 0, frame[CAMERA_DTYPE.itemsize:])
