@@ -40,7 +40,7 @@ def test_defaults_and_writes_land_on_std140_offsets() -> None:
 
 
 @pytest.mark.parametrize(("name", "value", "message"), [
-    ("a", [1, 2], "shape"),
+    ("a", [1, 2], "takes 1 value; got 2 values"),
     ("a", 2.0, "within 0..1"),
     ("a", float("nan"), "finite"),
     ("i", 0.5, "whole numbers"),

@@ -145,8 +145,12 @@ def test_typed_float_constructor_fill_is_float() -> None:
     (shader,) = parse_ok(text)
     assert shader.property("v").default == (0.5, 0.5, 0.5)
     shaders, diagnostics = parse_source(SourceFile("x.shlb", text.replace(
-        "vec3 v {vec3(2) / 4}", "ivec3 v {vec3(1)}")))
+        "vec3 v {vec3(2) / 4}", "ivec3 v {vec3(1.5)}")))
     assert diagnostics and not shaders
+    # Whole floats fit an integer type, stored as integers (the rule of values.py).
+    (shader,) = parse_ok(text.replace("vec3 v {vec3(2) / 4}", "ivec3 v {vec3(1)}"))
+    default = shader.property("v").default
+    assert default == (1, 1, 1) and all(isinstance(c, int) for c in default)
 
 
 def test_reference_to_uint_with_omitted_default_is_an_integer() -> None:

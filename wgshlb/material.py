@@ -1,18 +1,53 @@
-"""A Material: one shader's property values, kept in the std140 bytes the GPU reads."""
+"""A Material: one shader's property values, kept in the std140 bytes the GPU reads.
+
+Invariant: after every change, every value is within its current range, where a bound
+naming another property follows that property's value. Values are checked by the one
+rule of `wgshlb.language.values`.
+
+- `m[name] = value` (or `m.set(name, value)`) refuses a value outside its own range. When
+  the write moves a bound of other properties, those are clamped into their new range,
+  and `set` returns which ones changed; a write that would leave a dependent with an
+  empty range (min above max) is refused and changes nothing.
+- `m.update(values)` writes several values as a whole, as a scene file does: any order,
+  the result is checked once, and nothing is clamped. Every problem is reported, each at
+  the name that caused it, and nothing is written.
+- `m.set_shader(other)` keeps the values of properties with the same name and type that
+  fit the new ranges; the others take the new shader's defaults, clamped into range
+  where a kept bound asks for it. It returns the names of the values not kept.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping
 
 import numpy as np
 
 from wgshlb.language.expressions import Value, evaluate
 from wgshlb.language.model import Bound, Property, Reference, Shader
+from wgshlb.language.values import ValueRuleError, coerce
 from wgshlb.layout.block import BlockLayout, fill_defaults, layout_block, member_view
 
 
 class MaterialValueError(ValueError):
-    """A value that does not fit its property (shape, type, range or not finite)."""
+    """A value that does not fit its property; `name` is the property to blame."""
+
+    def __init__(self, name: str, message: str) -> None:
+        super().__init__(f"'{name}': {message}")
+        self.name = name
+        self.reason = message
+
+
+class MaterialValuesError(ValueError):
+    """Every problem of an `update`, one MaterialValueError or KeyError per name."""
+
+    def __init__(self, errors: dict[str, Exception]) -> None:
+        super().__init__("; ".join(_message(e) for e in errors.values()))
+        self.errors = errors
+
+
+def _message(error: Exception) -> str:
+    return error.args[0] if isinstance(error, KeyError) else str(error)
 
 
 class Material:
@@ -28,72 +63,192 @@ class Material:
         self.shader = shader
         self.layout: BlockLayout = layout_block(shader.properties)
         self.buffer = np.zeros((), self.layout.dtype())
+        # The properties whose range names others, bounds first: what a write can move.
+        self._dependent = [shader.property(n) for n in shader.dependencies
+                           if shader.bound_names(n)]
 
-    def _view(self, name: str) -> np.ndarray:
+    def _property(self, name: str) -> Property:
         try:
-            return member_view(self.buffer, self.layout.member(name))
+            return self.shader.property(name)
         except KeyError:
             names = ", ".join(p.name for p in self.shader.properties) or "none"
             raise KeyError(f"shader '{self.shader.name}' has no property '{name}' "
                            f"(it has: {names})") from None
 
+    def _view(self, name: str, buffer: np.ndarray | None = None) -> np.ndarray:
+        return member_view(self.buffer if buffer is None else buffer, self.layout.member(name))
+
     def __getitem__(self, name: str) -> np.ndarray:
         """A copy of the value: (array length?, columns?, rows?), bool as 0/1."""
+        self._property(name)
         return self._view(name).copy()
 
-    def __setitem__(self, name: str, value: float | Sequence | np.ndarray) -> None:
-        view = self._view(name)
-        prop = self.shader.property(name)
-        array = np.asarray(value, dtype=np.float64)
-        if array.shape != view.shape and not (array.size == 1 and view.size == 1):
-            raise MaterialValueError(
-                f"'{name}' is {prop.type.shlb}, shape {view.shape}; got shape {array.shape}")
-        array = array.reshape(view.shape)
-        if not np.isfinite(array).all():
-            raise MaterialValueError(f"'{name}' must be finite, got {value!r}")
-        scalar = prop.type.element.scalar
-        if scalar != "float" and not (array == np.round(array)).all():
-            raise MaterialValueError(f"'{name}' is {prop.type.shlb}: whole numbers only")
-        if scalar == "bool" and not np.isin(array, (0, 1)).all():
-            raise MaterialValueError(f"'{name}' is bool: true/false or 0/1 only")
-        if scalar == "uint" and (array < 0).any():
-            raise MaterialValueError(f"'{name}' is {prop.type.shlb}: cannot be negative")
-        self._check_range(prop, array)
-        view[...] = array
-        self.version += 1
+    def __setitem__(self, name: str, value: object) -> None:
+        self.set(name, value)
 
-    def bound_value(self, bound: Bound) -> float:
+    def _coerce(self, prop: Property, value: object) -> np.ndarray:
+        try:
+            components = coerce(prop.type, value)
+        except ValueRuleError as error:
+            raise MaterialValueError(prop.name, str(error)) from None
+        return np.asarray(components).reshape(prop.type.shape)
+
+    # --- ranges ---
+
+    def bound_value(self, bound: Bound, buffer: np.ndarray | None = None) -> float:
         """A range bound now: one naming a property follows that property's value."""
         def current(ref: Reference) -> Value:
-            return Value((float(self._view(ref.name).reshape(-1)[0]),), "float")
+            prop = self.shader.property(ref.name)
+            number = self._view(ref.name, buffer).reshape(-1)[0].item()
+            # The same kinds as when the checker evaluated it: `n / 2` of an int truncates.
+            return Value((number,), "float" if prop.type.element.scalar == "float" else "int")
         return float(evaluate(bound.expr, current).components[0])
 
-    def _check_range(self, prop: Property, array: np.ndarray) -> None:
-        if prop.range is None:
-            return
-        low, high = self.bound_value(prop.range.min), self.bound_value(prop.range.max)
-        if (array < low).any() or (array > high).any():
-            raise MaterialValueError(
-                f"'{prop.name}' must be within {low:g}..{high:g}, got {array.tolist()}")
+    def current_range(self, name: str, buffer: np.ndarray | None = None) -> tuple[float, float] \
+            | None:
+        """(min, max) of property `name` given the values in `buffer` (default: this one)."""
+        prop_range = self._property(name).range
+        if prop_range is None:
+            return None
+        return (self.bound_value(prop_range.min, buffer),
+                self.bound_value(prop_range.max, buffer))
 
-    def set_shader(self, shader: Shader) -> None:
+    @staticmethod
+    def _fit(prop: Property, low: float, high: float) -> tuple[float, float] | None:
+        """The range a value of `prop` can take: whole ends for integers; None if empty."""
+        if prop.type.element.scalar != "float":
+            low, high = math.ceil(low), math.floor(high)
+        return None if low > high else (low, high)
+
+    @staticmethod
+    def _describe_range(low: float, high: float) -> str:
+        return f"{low:g}..{high:g}"
+
+    @staticmethod
+    def _show(array: np.ndarray) -> str:
+        """A stored value for a message: float32 components printed as written (0.3)."""
+        texts = [f"{v:.7g}" if isinstance(v, float) else str(v)
+                 for v in array.reshape(-1).tolist()]
+        return texts[0] if len(texts) == 1 else f"[{', '.join(texts)}]"
+
+    def _check_range(self, prop: Property, array: np.ndarray) -> None:
+        prop_range = self.current_range(prop.name)
+        if prop_range is None:
+            return
+        low, high = prop_range
+        if (array < low).any() or (array > high).any():
+            raise MaterialValueError(prop.name, f"must be within "
+                                     f"{self._describe_range(low, high)}, got {self._show(array)}")
+
+    # --- writes ---
+
+    def set(self, name: str, value: object) -> dict[str, np.ndarray]:
+        """Write one value; returns the dependents clamped into their moved ranges."""
+        prop = self._property(name)
+        array = self._coerce(prop, value)
+        self._check_range(prop, array)
+        before = self.buffer.copy()
+        self._view(name)[...] = array
+        try:
+            clamped = self._clamp_dependents(name)
+        except MaterialValueError:
+            self.buffer[...] = before
+            raise
+        self.version += 1
+        return clamped
+
+    def _clamp_dependents(self, written: str) -> dict[str, np.ndarray]:
+        clamped: dict[str, np.ndarray] = {}
+        for prop in self._dependent:
+            low, high = self.current_range(prop.name)
+            fitted = self._fit(prop, low, high)
+            if fitted is None:
+                raise MaterialValueError(written, f"this value would leave '{prop.name}' an "
+                                         f"empty range {self._describe_range(low, high)}")
+            view = self._view(prop.name)
+            if (view < fitted[0]).any() or (view > fitted[1]).any():
+                view[...] = np.clip(view, *fitted)
+                clamped[prop.name] = view.copy()
+        return clamped
+
+    def update(self, values: Mapping[str, object]) -> None:
+        """Write several values, checked as a whole; raises MaterialValuesError naming
+        every problem (and writes nothing) if any value or range does not fit."""
+        errors: dict[str, Exception] = {}
+        arrays: dict[str, np.ndarray] = {}
+        for name, value in values.items():
+            try:
+                arrays[name] = self._coerce(self._property(name), value)
+            except (KeyError, MaterialValueError) as error:
+                errors[name] = error
+        buffer = self.buffer.copy()
+        for name, array in arrays.items():
+            self._view(name, buffer)[...] = array
+        for prop in self.shader.properties:
+            problem = self._range_problem(prop, buffer, set(arrays))
+            if problem is not None and problem.name not in errors:
+                errors[problem.name] = problem
+        if errors:
+            raise MaterialValuesError(errors)
+        self.buffer[...] = buffer
+        self.version += 1
+
+    def _range_problem(self, prop: Property, buffer: np.ndarray,
+                       written: set[str]) -> MaterialValueError | None:
+        """Why `prop` is outside its range in `buffer`, blamed on the written value that
+        put it there: its own, or else a bound's."""
+        prop_range = self.current_range(prop.name, buffer)
+        if prop_range is None:
+            return None
+        low, high = prop_range
+        view = self._view(prop.name, buffer)
+        if self._fit(prop, low, high) is not None and not (
+                (view < low).any() or (view > high).any()):
+            return None
+        where = f"{self._describe_range(low, high)}"
+        if prop.name in written:
+            return MaterialValueError(prop.name, f"must be within {where}, got {self._show(view)}")
+        bounds = [n for n in self.shader.bound_names(prop.name) if n in written]
+        blamed = bounds[0] if bounds else prop.name
+        return MaterialValueError(blamed, f"puts '{prop.name}' ({self._show(view)}) outside its "
+                                          f"range {where}")
+
+    def set_shader(self, shader: Shader) -> list[str]:
         """Switch shaders, keeping the values of properties with the same name and type
-        (and within the new range); the others start at the new shader's defaults."""
-        kept = {p.name: (p.type, self[p.name]) for p in self.shader.properties}
+        that fit; returns the names of those whose values were not kept."""
+        kept = {p.name: (p.type, self._view(p.name).copy()) for p in self.shader.properties}
         self._use(shader)
         fill_defaults(self.buffer, self.layout)
-        for prop in shader.properties:
-            old = kept.get(prop.name)
-            if old is not None and old[0] == prop.type:
-                self._view(prop.name)[...] = old[1]
-        # A kept value outside the new shader's range goes back to the new default.
-        for prop in shader.properties:
-            try:
-                self._check_range(prop, self[prop.name])
-            except MaterialValueError:
-                self._view(prop.name)[...] = np.asarray(prop.default).reshape(
-                    self._view(prop.name).shape)
+        carried = [p.name for p in shader.properties
+                   if p.name in kept and kept[p.name][0] == p.type]
+        for name in carried:
+            self._view(name)[...] = kept[name][1]
+        dropped = self._settle_switch(set(carried))
+        if dropped is None:  # kept bounds contradict each other: all start from defaults
+            fill_defaults(self.buffer, self.layout)
+            dropped = carried
         self.version += 1
+        return dropped
+
+    def _settle_switch(self, carried: set[str]) -> list[str] | None:
+        """Bounds first: a carried value outside its range takes the default, a default
+        outside (moved by a carried bound) is clamped. None when a range is empty."""
+        dropped: list[str] = []
+        for name in self.shader.dependencies:
+            prop = self.shader.property(name)
+            prop_range = self.current_range(name)
+            if prop_range is None:
+                continue
+            fitted = self._fit(prop, *prop_range)
+            if fitted is None:
+                return None
+            view = self._view(name)
+            if (view < fitted[0]).any() or (view > fitted[1]).any():
+                if name in carried:
+                    dropped.append(name)
+                    view[...] = np.asarray(prop.default).reshape(view.shape)
+                view[...] = np.clip(view, *fitted)
+        return dropped
 
     def tobytes(self) -> bytes:
         return self.buffer.tobytes()

@@ -7,12 +7,12 @@ of a vector.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from wgshlb.language.model import Binary, Call, Expr, Negate, Number, Reference
 from wgshlb.language.types import TYPES
+from wgshlb.language.values import ValueRuleError, component
 
 
 @dataclass(frozen=True)
@@ -62,8 +62,11 @@ def _construct(call: Call, args: list[Value]) -> Value:
             "vector and matrix type names)",
         )
     kind = "float" if value_type.scalar == "float" else "int"
-    if kind == "int" and flat.kind == "float":
-        raise EvaluationError(call.offset, f"{call.name}() takes integers")
+    if kind == "int":  # the components must be values of the integer type
+        try:
+            flat = Value(tuple(component(value_type.scalar, c) for c in flat.components), "int")
+        except ValueRuleError as error:
+            raise EvaluationError(call.offset, f"{call.name}(): {error}") from None
     if count == 1 and value_type.components > 1:  # GLSL: fill a vector, or a diagonal
         if value_type.is_matrix:
             n = value_type.rows
@@ -88,11 +91,13 @@ def _arithmetic(op: str, a: float | int, b: float | int, ints: bool, offset: int
         return a * b
     if b == 0:
         raise EvaluationError(offset, "division by zero")
-    if op == "/":
-        return int(a / b) if ints else a / b  # GLSL integer division truncates
     if not ints:
+        if op == "/":
+            return a / b
         raise EvaluationError(offset, "'%' takes integer operands, as in GLSL")
-    return int(math.fmod(a, b))
+    # GLSL integer division truncates toward zero; exact for any size of integer.
+    quotient = abs(a) // abs(b) * (1 if (a < 0) == (b < 0) else -1)
+    return quotient if op == "/" else a - b * quotient
 
 
 def _binary(expr: Binary, left: Value, right: Value) -> Value:
@@ -113,6 +118,13 @@ def _binary(expr: Binary, left: Value, right: Value) -> Value:
 
 def evaluate(expr: Expr, resolve: Callable[[Reference], Value]) -> Value:
     """Evaluate `expr`; `resolve` gives the value of a named property."""
+    try:
+        return _evaluate(expr, resolve)
+    except OverflowError:  # an integer beyond any float met a float
+        raise EvaluationError(expr.offset, "a number too large for a float") from None
+
+
+def _evaluate(expr: Expr, resolve: Callable[[Reference], Value]) -> Value:
     match expr:
         case Number(value=value):
             return Value((value,), "int" if isinstance(value, int) else "float")
@@ -123,12 +135,12 @@ def evaluate(expr: Expr, resolve: Callable[[Reference], Value]) -> Value:
         case Reference():
             return resolve(expr)
         case Call(args=args):
-            return _construct(expr, [evaluate(a, resolve) for a in args])
+            return _construct(expr, [_evaluate(a, resolve) for a in args])
         case Negate(operand=operand, sign=sign):
-            value = evaluate(operand, resolve)
+            value = _evaluate(operand, resolve)
             if value.kind == "bool":
                 raise EvaluationError(expr.offset, f"'{sign}' does not apply to true/false")
             return value if sign == "+" else Value(tuple(-c for c in value.components), value.kind)
         case Binary(left=left, right=right):
-            return _binary(expr, evaluate(left, resolve), evaluate(right, resolve))
+            return _binary(expr, _evaluate(left, resolve), _evaluate(right, resolve))
     raise TypeError(expr)

@@ -160,9 +160,20 @@ class Shader:
     offset: int  # of the `Shader` keyword
     properties: list[Property] = field(default_factory=list)
     functions: list[Function] = field(default_factory=list)
+    # The checker's dependency graph: for each property, the properties its default and
+    # range name. Its keys are in dependency order: each after everything it names.
+    dependencies: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     def property(self, name: str) -> Property:
         for prop in self.properties:
             if prop.name == name:
                 return prop
         raise KeyError(name)
+
+    def bound_names(self, name: str) -> tuple[str, ...]:
+        """The properties that the range of property `name` names."""
+        prop_range = self.property(name).range
+        if prop_range is None:
+            return ()
+        return tuple(dict.fromkeys(r.name for b in (prop_range.min, prop_range.max)
+                                   for r in references(b.expr)))

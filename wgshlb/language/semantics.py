@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 from wgshlb.diagnostics import Diagnostic, SourceFile, at
 from wgshlb.language.expressions import EvaluationError, Value, evaluate
 from wgshlb.language.model import (
@@ -20,6 +18,7 @@ from wgshlb.language.model import (
 from wgshlb.language.parser import PropertyDecl, ShaderDecl
 from wgshlb.language.reserved import reserved_reason
 from wgshlb.language.types import TYPES, PropertyType, ValueType
+from wgshlb.language.values import ValueRuleError, coerce, float_number
 from wgshlb.layout.block import layout_block
 
 # Types a method signature may use besides the property types.
@@ -62,6 +61,7 @@ class _ShaderChecker:
         self.decls: dict[str, PropertyDecl] = {}
         self.values: dict[str, Value | None] = {}  # None: the default has errors
         self.failed: set[str] = set()
+        self.graph: dict[str, tuple[str, ...]] = {}  # property -> the properties it names
 
     def error(self, offset: int, message: str) -> None:
         self.diagnostics.append(at(self.source, offset, message))
@@ -74,9 +74,9 @@ class _ShaderChecker:
         """Property names, each after the properties its default and bounds name (Kahn's
         algorithm: no recursion, however long the chain). Properties in a cycle are
         reported once per cycle and left out, as are those depending on them."""
-        graph = {
-            name: {r.name for e in (decl.initializer or []) + (decl.range or [])
-                   for r in references(e) if r.name in self.decls}
+        graph = self.graph = {
+            name: tuple(dict.fromkeys(r.name for e in (decl.initializer or []) + (decl.range or [])
+                                      for r in references(e) if r.name in self.decls))
             for name, decl in self.decls.items()
         }
         waiting = {name: len(dependencies) for name, dependencies in graph.items()}
@@ -188,56 +188,18 @@ class _ShaderChecker:
     ) -> Value | None:
         """Fit an initializer's values to the property's type, or report why not."""
         element = prop_type.element
-        components = tuple(c for p in parts for c in p.components)
-        count, needed = len(components), prop_type.components
+        # true/false stay booleans, so that a number property refuses them.
+        components = [bool(c) if p.kind == "bool" else c for p in parts for c in p.components]
         offset = decl.initializer_offset
         if not parts:
             self.error(offset, f"empty default for {prop_type.shlb} '{decl.name}'")
             return None
-        if not prop_type.array_length and count == 1 and element.components > 1:
-            if element.is_matrix:  # a scalar fills the diagonal, as in GLSL
-                n = element.rows
-                components = tuple(components[0] if c == r else 0 for c in range(n)
-                                   for r in range(n))
-            else:
-                components = components * element.components
-        elif element.name == "color" and not prop_type.array_length and count == 3:
-            components = components + (1.0,)
-        elif count != needed:
-            hint = " (or 1 to fill all)" if element.components > 1 and not prop_type.array_length \
-                else ""
-            self.error(
-                offset,
-                f"default of '{decl.name}' has {count} component{'s' * (count != 1)}; "
-                f"{prop_type.shlb} needs {needed}{hint}",
-            )
+        kind = {"float": "float", "bool": "bool"}.get(element.scalar, "int")
+        try:
+            return Value(coerce(prop_type, components), kind)
+        except ValueRuleError as error:
+            self.error(offset, f"default of '{decl.name}': {error}")
             return None
-        kinds = {p.kind for p in parts}
-        scalar = element.scalar
-        if scalar == "bool":
-            if "float" in kinds or any(c not in (0, 1) for c in components):
-                self.error(offset, f"default of bool '{decl.name}' must be true, false, 0 or 1")
-                return None
-            return Value(tuple(int(c) for c in components), "bool")
-        if scalar in ("int", "uint"):
-            if "float" in kinds:
-                self.error(offset, f"default of {prop_type.shlb} '{decl.name}' must be integers")
-                return None
-            if scalar == "uint" and any(c < 0 for c in components):
-                self.error(offset, f"default of uint '{decl.name}' cannot be negative")
-                return None
-            limit = (-(2**31), 2**31 - 1) if scalar == "int" else (0, 2**32 - 1)
-            if any(not limit[0] <= c <= limit[1] for c in components):
-                self.error(offset, f"default of '{decl.name}' does not fit in 32 bits")
-                return None
-            return Value(tuple(int(c) for c in components), "int")
-        if "bool" in kinds:
-            self.error(offset, f"default of {prop_type.shlb} '{decl.name}' must be numbers")
-            return None
-        if not all(math.isfinite(c) for c in components):
-            self.error(offset, f"default of '{decl.name}' is not finite")
-            return None
-        return Value(tuple(float(c) for c in components), "float")
 
     def bound(self, expr: Expr) -> Bound | None:
         try:
@@ -248,10 +210,11 @@ class _ShaderChecker:
         if not value.is_scalar or value.kind == "bool":
             self.error(expr.offset, "a range bound must be a single number")
             return None
-        if not math.isfinite(value.components[0]):
-            self.error(expr.offset, "a range bound must be finite")
+        try:
+            return Bound(float_number(value.components[0]), expr)
+        except ValueRuleError as error:
+            self.error(expr.offset, f"a range bound: {error}")
             return None
-        return Bound(float(value.components[0]), expr)
 
     def property_range(self, decl: PropertyDecl, prop_type: PropertyType) -> Range | None:
         element = prop_type.element
@@ -364,7 +327,8 @@ class _ShaderChecker:
     def run(self) -> Shader | None:
         for decl in self.decl.properties:
             self.declare(decl)
-        for name in self.dependency_order():  # so no default is evaluated by recursion
+        order = self.dependency_order()
+        for name in order:  # so no default is evaluated by recursion
             if name in self.types:
                 self.evaluate_default(name)
         properties = [p for p in (self.build_property(d) for d in self.decl.properties) if p]
@@ -381,7 +345,8 @@ class _ShaderChecker:
         if self.diagnostics:
             return None
         return Shader(
-            self.decl.name, self.source, self.decl.offset, properties, list(self.decl.functions)
+            self.decl.name, self.source, self.decl.offset, properties, list(self.decl.functions),
+            {name: self.graph[name] for name in order},
         )
 
 

@@ -81,6 +81,14 @@ class PropertyType:
         return self.element.components * max(self.array_length, 1)
 
     @property
+    def shape(self) -> tuple[int, ...]:
+        """A value's natural shape: (array length?, columns?, rows?), size-1 axes dropped."""
+        element = self.element
+        return tuple(n for n, kept in ((self.array_length, self.array_length > 0),
+                                       (element.columns, element.is_matrix),
+                                       (element.rows, element.rows > 1)) if kept)
+
+    @property
     def shlb(self) -> str:
         suffix = f"[{self.array_length}]" if self.array_length else ""
         return self.element.name + suffix
