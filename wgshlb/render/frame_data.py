@@ -87,6 +87,46 @@ def model_matrices(positions: np.ndarray, rotations: np.ndarray,
     return models
 
 
+# Where the inverse transpose is kept as it is: each of its largest components, squared
+# by a shader's length() or normalize() in float32, neither overflows nor underflows.
+_NORMAL_MAGNITUDES = (2.0**-60, 2.0**60)
+
+
+def normal_matrices(linear: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) normal matrices of the (N, 3, 3) linear parts of model-view matrices.
+
+    The cofactor matrix C (rows a1 x a2, a2 x a0, a0 x a1 of the rows a0, a1, a2) maps
+    normals as the inverse transpose does, and stays right where the matrix is singular:
+    a plane scaled to zero along its normal keeps that normal. Where det is usable, C / det
+    is the inverse transpose itself, with Ds's magnitudes and the flip of a mirroring
+    scale. Where det is 0, or C / det would not survive float32 shading, C is scaled to
+    a largest component of 1 (keeping det's sign). A matrix of rank 1 or 0 has C = 0:
+    its surface has no normal, and the shaders face a zero normal to the eye.
+    """
+    linear = np.asarray(linear, dtype=np.float64).reshape(-1, 3, 3)
+    if not len(linear):
+        return linear.copy()
+    with np.errstate(all="ignore"):  # tiny products may underflow; `usable` decides
+        # Scaled to a largest entry of 1 first, so that no product overflows.
+        size = np.abs(linear).max(axis=(1, 2))
+        size = np.where(size > 0, size, 1.0)
+        unit = linear / size[:, None, None]
+        a0, a1, a2 = unit[:, 0], unit[:, 1], unit[:, 2]
+        cofactor = np.stack([np.cross(a1, a2), np.cross(a2, a0), np.cross(a0, a1)], axis=1)
+        det = np.einsum("ni,ni->n", a0, cofactor[:, 0])  # det(linear) = det * size^3
+        largest = np.abs(cofactor).max(axis=(1, 2))
+        # inverse transpose = C(linear) / det(linear) = C(unit) / (det(unit) * size)
+        divisor = det * size
+        magnitude = largest / np.abs(np.where(det != 0, divisor, 1.0))
+        low, high = _NORMAL_MAGNITUDES
+        usable = (det != 0) & (magnitude >= low) & (magnitude <= high)
+        # det 0: no orientation to keep (which side a zero scale mirrors is not in the
+        # matrix); the shipped shaders face normals to the eye anyway.
+        sign = np.where(det < 0, -1.0, 1.0)
+        divisor = np.where(usable, divisor, sign * np.where(largest > 0, largest, 1.0))
+        return cofactor / divisor[:, None, None]
+
+
 def actor_records(view: np.ndarray, models: np.ndarray) -> np.ndarray:
     """Model-view and normal matrices (inverse transpose, Ds), column-major float32."""
     model_view = view @ models
@@ -94,11 +134,7 @@ def actor_records(view: np.ndarray, models: np.ndarray) -> np.ndarray:
     # numpy is row-major and GLSL column-major: store the transposes.
     records["modelViewMatrix"] = np.transpose(model_view, (0, 2, 1))
     normal = np.zeros_like(model_view)
-    try:
-        inverse = np.linalg.inv(model_view[:, :3, :3])
-    except np.linalg.LinAlgError:  # a zero scale somewhere: the pseudo-inverse still works
-        inverse = np.linalg.pinv(model_view[:, :3, :3])
-    normal[:, :3, :3] = inverse.transpose(0, 2, 1)
+    normal[:, :3, :3] = normal_matrices(model_view[:, :3, :3])
     normal[:, 3, 3] = 1.0
     records["normalMatrix"] = np.transpose(normal, (0, 2, 1))
     return records

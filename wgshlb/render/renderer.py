@@ -241,7 +241,7 @@ class Renderer:
         gpu = self._materials.get(id(material))
         if gpu is not None and gpu.material is material and gpu.version == material.version:
             return gpu
-        data = material.tobytes()
+        data = material.tobytes()  # a multiple of 16 bytes, as the copy alignment needs
         size = max(len(data), 16)  # an empty block still needs a bindable buffer
         if gpu is None or gpu.material is not material or gpu.size != size:
             buffer = self.device.create_buffer(size=size, usage=_UNIFORM)
