@@ -251,4 +251,6 @@ class Material:
         return dropped
 
     def tobytes(self) -> bytes:
-        return self.buffer.tobytes()
+        """The block's bytes: `layout.size` of them, a multiple of 16 (none for a shader
+        without properties, whose numpy record still has an itemsize of 1)."""
+        return self.buffer.tobytes()[: self.layout.size]
