@@ -260,3 +260,28 @@ def test_file_that_is_not_utf8(tmp_path: Path) -> None:
     (diagnostic,) = load_library([path]).diagnostics
     assert (diagnostic.line, diagnostic.col) == (2, 9)
     assert "not UTF-8" in diagnostic.message
+
+
+@pytest.mark.parametrize(("properties", "message"), [
+    ("int i {" + "9" * 5000 + "}", "integer literal of 5000 digits"),
+    ("float w[" + "9" * 5000 + "]", "integer literal of 5000 digits"),
+    ("float f {vec(" + " * ".join(["9" * 99] * 4) + ")}", "a number too large for a float"),
+    ("float f {" + " * ".join(["9" * 99] * 4) + " * 1.5}", "a number too large for a float"),
+])
+def test_huge_literals_are_errors_not_exceptions(properties: str, message: str) -> None:
+    shaders, diagnostics = parse_text(f"Shader A {{\n  Property {{ {properties} }}\n  {MAIN}\n}}")
+    assert not shaders
+    assert [d.line for d in diagnostics] == [2] and message in diagnostics[0].message
+
+
+def test_integer_expressions_are_exact_and_truncate_like_glsl() -> None:
+    shader = only_shader(f"Shader A {{ Property {{ int a {{7 / -2}} int b {{-7 % 2}}\n"
+                         f"int c {{{2**62 + 1} / {2**31} - {2**31 - 1}}} }} {MAIN} }}")
+    assert [p.default for p in shader.properties] == [(-3,), (-1,), (1,)]
+
+
+def test_unsigned_array_sizes_are_sizes() -> None:
+    shader = only_shader("Shader A { Property { float w[4u] } Method {\n"
+                         "float f(float a[2u]) { return a[0]; }\n" + MAIN[9:] + " }")
+    assert shader.property("w").type.array_length == 4
+    assert shader.functions[0].parameters[0].array_length == 2

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import bisect
+import re
+from array import array
 from dataclasses import dataclass, field
+
+_NEWLINE = re.compile("\n")
 
 
 @dataclass
@@ -12,10 +16,13 @@ class SourceFile:
 
     path: str
     text: str
-    _line_starts: list[int] = field(init=False, repr=False)
+    # The offset each line starts at, packed: 4 or 8 bytes a line, not a list's ~36.
+    _line_starts: array = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self._line_starts = [0] + [i + 1 for i, ch in enumerate(self.text) if ch == "\n"]
+        starts = array("I" if len(self.text) < 2**32 else "q", [0])
+        starts.extend(newline.end() for newline in _NEWLINE.finditer(self.text))
+        self._line_starts = starts
 
     def position(self, offset: int) -> tuple[int, int]:
         """1-based (line, column) of a character offset."""

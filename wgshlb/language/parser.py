@@ -57,7 +57,7 @@ _TERMINAL_WORDS = {
     "METHOD": "'Method'",
     "SUM_OP": "'+' or '-'",
     "MUL_OP": "an operator",
-    "BODY_TEXT": "GLSL code",
+    "_BODY_TEXT": "GLSL code",
     "$END": "end of file",
 }
 
@@ -67,7 +67,27 @@ _OUTSIDE_SHADERS = {"SHADER", "$END"}
 _SHADER_LINE = re.compile(r"^[ \t]*Shader\b", re.M)
 # Characters a token outside method bodies can begin with.
 _TOKEN_STARTS = frozenset("{}()[],+-*/%._" + string.ascii_letters + string.digits)
-_COMMENT = re.compile(r"//[^\n]*|/\*(?:.|\n)*?\*/")
+# As the grammar's COMMENT: a lazy single-character repeat, constant memory in re.
+_COMMENT = re.compile(r"//[^\n]*|/\*[\s\S]*?\*/")
+
+
+class _Blanks(dict):
+    """A str.translate table: newlines stay, every other character becomes a space."""
+
+    def __missing__(self, key: int) -> str:
+        return " "
+
+
+_BLANKS = _Blanks({ord("\n"): "\n"})
+_BLANK_CHUNK = 1 << 16
+
+
+def _blank(text: str, start: int, end: int) -> str:
+    """text[start:end] with every character but newlines a space, so offsets and lines
+    stay valid. In chunks: re.sub kept a list entry a character (some 50 MB for a 5 MB
+    comment), and translate widens non-ASCII text to 4 bytes a character."""
+    return "".join(text[i:min(i + _BLANK_CHUNK, end)].translate(_BLANKS)
+                   for i in range(start, end, _BLANK_CHUNK))
 
 
 @cache
@@ -155,16 +175,15 @@ def parse(source: SourceFile) -> tuple[list[ShaderDecl], list[Diagnostic]]:
             at_end = "end of file" in diagnostic.message
             if at_end or len(diagnostics) >= _MAX_SYNTAX_ERRORS:
                 return [], diagnostics
-            blanked = re.sub(r"[^\n]", " ", text[line_start:line_end])  # keep the lines
-            text = text[:line_start] + blanked + text[line_end:]
+            text = "".join((text[:line_start], _blank(text, line_start, line_end),
+                            text[line_end:]))
             continue
         if diagnostics:
             return [], diagnostics
         try:
             return [_shader(node) for node in tree.children], diagnostics
-        except _TooDeep as error:
-            return [], [at(source, error.offset, "expression nested too deeply (more than "
-                                                 f"{MAX_EXPRESSION_DEPTH} levels)")]
+        except _ExpressionError as error:
+            return [], [at(source, error.offset, error.message)]
 
 
 def _shader(node: Tree) -> ShaderDecl:
@@ -187,7 +206,7 @@ def _property(node: Tree) -> PropertyDecl:
     )
     for part in rest:
         if part.data == "array_size":
-            decl.array_length, decl.array_offset = int(part.children[0]), part.meta.start_pos
+            decl.array_length, decl.array_offset = _integer(part.children[0]), part.meta.start_pos
         elif part.data == "initializer":
             exprs = part.children[0].children if part.children else []
             decl.initializer = [_expr(e) for e in exprs]
@@ -215,7 +234,7 @@ def _function(node: Tree) -> Function:
                     type_name=str(type_token),
                     type_offset=type_token.start_pos,
                     name=str(names[-1]) if len(names) >= 2 else "",
-                    array_length=int(arrays[0].children[0]) if arrays else 0,
+                    array_length=_integer(arrays[0].children[0]) if arrays else 0,
                 )
             )
     return Function(
@@ -230,20 +249,33 @@ def _function(node: Tree) -> Function:
     )
 
 
+MAX_EXPRESSION_DEPTH = 100
+MAX_INTEGER_DIGITS = 100  # far beyond 64 bits; Python refuses to convert past 4300
+
+
+class _ExpressionError(Exception):
+    """An expression the tree is not built for: too deep, or a literal too long."""
+
+    def __init__(self, offset: int, message: str) -> None:
+        super().__init__(message)
+        self.offset = offset
+        self.message = message
+
+
+def _integer(token: Token) -> int:
+    """An INT token's value (`8u` is 8), for literals and array sizes alike."""
+    digits = str(token).rstrip("uU")
+    if len(digits) > MAX_INTEGER_DIGITS:
+        raise _ExpressionError(token.start_pos, f"integer literal of {len(digits)} digits "
+                                                f"(at most {MAX_INTEGER_DIGITS})")
+    return int(digits)
+
+
 def _number(token: Token) -> Number:
     text = str(token)
     if token.type == "INT":
-        return Number(int(text.rstrip("uU")), text, token.start_pos)
+        return Number(_integer(token), text, token.start_pos)
     return Number(float(text.rstrip("fF")), text, token.start_pos)
-
-
-MAX_EXPRESSION_DEPTH = 100
-
-
-class _TooDeep(Exception):
-    def __init__(self, offset: int) -> None:
-        super().__init__(offset)
-        self.offset = offset
 
 
 def _expr(node: Tree | Token, depth: int = 0) -> Expr:
@@ -252,7 +284,8 @@ def _expr(node: Tree | Token, depth: int = 0) -> Expr:
     if isinstance(node, Token):  # only reached through the `?expr` inlining of literals
         return _number(node)
     if depth > MAX_EXPRESSION_DEPTH:
-        raise _TooDeep(node.meta.start_pos)
+        raise _ExpressionError(node.meta.start_pos, "expression nested too deeply (more "
+                               f"than {MAX_EXPRESSION_DEPTH} levels)")
     match node.data:
         case "int_literal" | "float_literal":
             return _number(node.children[0])
