@@ -28,13 +28,16 @@ if [ ! -x "$VENV/bin/python" ]; then
     echo "setup: creating the virtual environment in .venv"
     "$PYTHON" -m venv "$VENV"
 fi
-# Reinstall only when the project's dependencies changed.
+# Reinstall only when the project's dependencies (or this script) changed.
 stamp="$VENV/.wgshlb-installed"
-want="$(sha256sum "$ROOT/pyproject.toml" | cut -d' ' -f1)"
+want="$(cat "$ROOT/pyproject.toml" "${BASH_SOURCE[0]}" | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     echo "setup: installing wgshlb and its dependencies into .venv"
     "$VENV/bin/python" -m pip install -q --upgrade pip
-    "$VENV/bin/python" -m pip install -q -e "$ROOT[test,bench]"
+    # compat: a plain path in a .pth file. The default editable finder imports modules
+    # while the interpreter starts, where a Ctrl-C would print "Fatal Python error".
+    "$VENV/bin/python" -m pip install -q -e "$ROOT[test,bench]" \
+        --config-settings editable_mode=compat
     echo "$want" > "$stamp"
 fi
 

@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import fields
 from pathlib import Path
 
+from wgshlb import __version__, files
 from wgshlb.diagnostics import Diagnostic, DiagnosticError
 from wgshlb.glsl.assemble import assemble_fragment
 from wgshlb.glsl.compile import CompilerUnavailable, IsolatedCompiler
@@ -154,17 +155,43 @@ def _print_stats(stats: FrameStats) -> None:
         print(f"  {name:<{width}}  {value}")
 
 
+def _root(args: argparse.Namespace) -> Path | None:
+    """The --root folder, resolved: every path the scene names must lie inside it."""
+    if args.root is None:
+        return None
+    if not args.root.is_dir():
+        raise UsageError(f"--root {args.root}: not a folder")
+    return args.root.resolve()
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse outputs that cannot be written before any work is done. The file checks
+    come first: `-o /dev/full` is better told it is a device than to end in .png."""
+    for path in (args.output, args.float):
+        if path is not None:
+            files.check_output(path)
+    if not args.output.name.lower().endswith(".png"):
+        raise UsageError(f"-o {args.output}: the image is written as PNG; name it OUT.png")
+    if args.float is not None and os.path.realpath(args.float) == os.path.realpath(args.output):
+        raise UsageError(f"-o and --float name the same file {args.output}")
+
+
 def cmd_render(args: argparse.Namespace) -> int:
+    if args.size and min(args.size) < 1:
+        raise UsageError(f"--size must be positive, got {args.size[0]} {args.size[1]}")
+    root = _root(args)
+    _check_outputs(args)
     cache = default_cache()
-    built = build_scene(load_scene(args.scene), cache)
+    built = build_scene(load_scene(args.scene, root), cache, root)
     width, height = args.size or built.file.scene.size
-    if width < 1 or height < 1:
-        raise UsageError(f"--size must be positive, got {width} {height}")
     with Renderer() as renderer:
         largest = renderer.device.limits["max-texture-dimension-2d"]
         if max(width, height) > largest:
-            raise UsageError(f"--size {width} {height}: this adapter's images are at most "
-                             f"{largest} pixels a side")
+            limit = f"this adapter's images are at most {largest} pixels a side"
+            if args.size:
+                raise UsageError(f"--size {width} {height}: {limit}")
+            built.file.error(("size",), f"size: {width} x {height} is too large: {limit}")
+            built.file.raise_errors()
         frame = renderer.render(built.file.scene, built.actors, width, height, args.msaa)
         reports = (check_non_finite(renderer, built.file.scene, built.actors, built.materials,
                                     width, height) if args.check_nan else [])
@@ -189,6 +216,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="wgshlb", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"wgshlb {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
     check = commands.add_parser("check", help="parse, lay out and compile shaders")
@@ -219,32 +247,58 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--stats", action="store_true", help="print frame statistics")
     render.add_argument("--check-nan", action="store_true",
                         help="report materials whose output has NaN or Inf (exit 1 if any)")
+    render.add_argument("--root", type=Path, metavar="DIR",
+                        help="every path the scene names (the scene too) must resolve "
+                             "inside DIR: for scenes you did not write")
     render.set_defaults(run=cmd_render)
     return parser
 
 
+def _quiet_stdout() -> None:
+    """The reader of stdout went away (`| head`): what is still buffered, and the
+    interpreter's last flush, go to /dev/null instead of raising again."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    run: Callable[[argparse.Namespace], int] = args.run
     try:
-        return run(args)
+        return _main(argv)
+    finally:
+        # argparse exits (--help, --version) past _main's own flush; left to the interpreter,
+        # a closed pipe would print "Exception ignored ... BrokenPipeError" at exit.
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            _quiet_stdout()
+
+
+def _main(argv: list[str] | None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        run: Callable[[argparse.Namespace], int] = args.run
+        code = run(args)
+        sys.stdout.flush()  # a closed pipe fails here, inside the handlers below
+        return code
     except UsageError as error:
         parser.error(str(error))  # exits 2
     except DiagnosticError as error:
         _print_diagnostics(error.diagnostics)
         return 1
-    except (CompilerUnavailable, NoAdapterError) as error:
+    except (CompilerUnavailable, NoAdapterError, files.FileError) as error:
         print(f"wgshlb: {error}", file=sys.stderr)
         return 1
-    except OSError as error:  # an output that cannot be written, say
-        print(f"wgshlb: {error.strerror}: {error.filename}", file=sys.stderr)
+    except BrokenPipeError:  # before OSError, which it is a kind of
+        _quiet_stdout()
+        return 1
+    except OSError as error:
+        where = f"{error.filename}: " if error.filename is not None else ""
+        print(f"wgshlb: {where}{files.os_reason(error)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
-    except BrokenPipeError:  # the reader went away (`| head`): stop quietly
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 1
     except Exception as error:  # a bug of wgshlb's: one clear line, never a traceback
         print(f"wgshlb: internal error: {type(error).__name__}: {error}", file=sys.stderr)
         return 1

@@ -7,13 +7,21 @@ on stdout, `{"ok": true}` or `{"stage": "module" | "pipeline", "error": TEXT}`.
 
 from __future__ import annotations
 
-import json
-import sys
+import signal
 
-import wgpu
+if __name__ == "__main__":
+    # Ctrl-C reaches the whole process group; the parent handles it and closes our stdin,
+    # at whose end we exit. Set before the slow imports, so none is interrupted with a
+    # traceback (and only when run as the worker, never when merely imported).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
-from wgshlb.glsl.pipeline_state import create_material_pipeline, vertex_module
-from wgshlb.gpu.device import NoAdapterError, request_device
+import json  # noqa: E402
+import sys  # noqa: E402
+
+import wgpu  # noqa: E402
+
+from wgshlb.glsl.pipeline_state import create_material_pipeline, vertex_module  # noqa: E402
+from wgshlb.gpu.device import NoAdapterError, request_device  # noqa: E402
 
 
 def _compile(device: wgpu.GPUDevice, vertex: wgpu.GPUShaderModule, glsl: str) -> dict:

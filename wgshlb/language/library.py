@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from wgshlb import files
 from wgshlb.diagnostics import Diagnostic, SourceFile, at
 from wgshlb.language.model import Shader
 from wgshlb.language.parser import parse
@@ -13,8 +15,6 @@ from wgshlb.language.semantics import check_shader
 
 if TYPE_CHECKING:
     from wgshlb.language.cache import ParseCache
-
-SHLB_SUFFIX = ".shlb"
 
 
 @dataclass
@@ -25,11 +25,12 @@ class Library:
 
 
 def read_source(path: Path) -> SourceFile | Diagnostic:
-    """The file's text, or a diagnostic at the first byte that is not UTF-8."""
+    """The file's text, or a diagnostic: at 1:1 when it cannot be read (not a regular
+    file, over files.SHLB_LIMIT), else at the first byte that is not UTF-8."""
     try:
-        data = path.read_bytes()
-    except OSError as error:
-        return Diagnostic(str(path), 1, 1, f"cannot read file: {error.strerror}")
+        data = files.read_input(path, files.SHLB_LIMIT)
+    except files.ReadError as error:
+        return Diagnostic(str(path), 1, 1, f"cannot read file: {error.reason}")
     try:
         # utf-8-sig: a byte-order mark, as some Windows editors write, is not part of the text.
         return SourceFile(str(path), data.decode("utf-8-sig"))
@@ -80,17 +81,31 @@ def parse_source(source: SourceFile) -> tuple[list[Shader], list[Diagnostic]]:
 
 
 def shlb_files(paths: list[Path]) -> tuple[list[Path], list[Diagnostic]]:
-    """The .shlb files named or found (recursively, sorted) under the given paths."""
-    files: list[Path] = []
-    missing: list[Diagnostic] = []
+    """The .shlb files named or found under the given paths (folders: files.scan_shlb).
+
+    A file reached twice (named twice, named and inside a named folder, or through a
+    symlink) is listed once, under the first path that reached it.
+    """
+    found: list[Path] = []
+    problems: list[Diagnostic] = []
     for path in paths:
         if path.is_dir():
-            files += sorted(p for p in path.rglob(f"*{SHLB_SUFFIX}") if p.is_file())
-        elif path.is_file():
-            files.append(path)
+            try:
+                found += files.scan_shlb(path)
+            except files.PathRefused as error:
+                problems.append(Diagnostic(str(path), 1, 1, str(error)))
+        elif os.path.lexists(path):
+            found.append(path)  # read_source refuses what is not a regular file
         else:
-            missing.append(Diagnostic(str(path), 1, 1, "no such file or folder"))
-    return files, missing
+            problems.append(Diagnostic(str(path), 1, 1, "no such file or folder"))
+    unique: list[Path] = []
+    seen: set[str] = set()
+    for path in found:
+        resolved = os.path.realpath(path)
+        if resolved not in seen:
+            seen.add(resolved)
+            unique.append(path)
+    return unique, problems
 
 
 def load_library(paths: list[Path], cache: ParseCache | None = None) -> Library:
@@ -98,10 +113,10 @@ def load_library(paths: list[Path], cache: ParseCache | None = None) -> Library:
 
     With a cache, a file whose content was checked before is not parsed again.
     """
-    files, diagnostics = shlb_files(paths)
-    library = Library(diagnostics=diagnostics, files=[str(f) for f in files])
+    found, diagnostics = shlb_files(paths)
+    library = Library(diagnostics=diagnostics, files=[str(f) for f in found])
     declared: dict[str, str] = {}  # shader name -> where it was first declared
-    for path in files:
+    for path in found:
         source = read_source(path)
         if isinstance(source, Diagnostic):
             library.diagnostics.append(source)

@@ -1,11 +1,15 @@
-"""Writing rendered frames: 8-bit PNG (Pillow) and the exact float32 outputs (.npy)."""
+"""Writing rendered frames: 8-bit PNG (Pillow) and the exact float32 outputs (.npy), each
+to exactly the path given and atomically (files.write_atomic); errors are WriteError."""
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
+
+from wgshlb import files
 
 
 def to_8bit(image: np.ndarray) -> np.ndarray:
@@ -15,8 +19,14 @@ def to_8bit(image: np.ndarray) -> np.ndarray:
 
 
 def write_png(path: Path, image: np.ndarray) -> None:
-    Image.fromarray(to_8bit(image), "RGBA").save(path)
+    encoded = io.BytesIO()
+    # The format is named: a file object has no suffix for Pillow to go by.
+    Image.fromarray(to_8bit(image), "RGBA").save(encoded, format="PNG")
+    files.write_atomic(path, encoded.getbuffer())
 
 
 def write_float(path: Path, image: np.ndarray) -> None:
-    np.save(path, image.astype(np.float32))
+    encoded = io.BytesIO()
+    # To a file object np.save appends no `.npy`, so exactly `path` is written.
+    np.save(encoded, image.astype(np.float32))
+    files.write_atomic(path, encoded.getbuffer())

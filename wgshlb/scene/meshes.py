@@ -17,6 +17,8 @@ from types import ModuleType
 import numpy as np
 import numpy.typing as npt
 
+from wgshlb import files
+
 __all__ = [
     "BUILTIN_MESHES",
     "DEFAULT_TESSELLATION",
@@ -431,21 +433,18 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
 
     Polygons are triangulated, vertex normals from the file are used where present (and
     normalized), otherwise smooth angle-weighted normals are computed. Vertices that no face
-    uses are dropped. Raises :class:`MeshError` for a missing, unreadable or empty file.
+    uses are dropped. Raises :class:`MeshError` for a missing, unreadable or empty file, one
+    that is not a regular file, or one over ``files.OBJ_LIMIT`` bytes.
     """
     path = Path(path)
 
     def fail(reason: str) -> MeshError:
         return MeshError(f"cannot read OBJ file {path}: {reason}")
 
-    if not path.exists():
-        raise fail("no such file")
-    if not path.is_file():
-        raise fail("not a regular file")
     try:
-        data = path.read_bytes()
-    except OSError as error:
-        raise fail(error.strerror or _one_line(error)) from error
+        data = files.read_input(path, files.OBJ_LIMIT)
+    except files.ReadError as error:
+        raise fail(error.reason) from None
     try:
         text = _decode(data)
     except ValueError as error:

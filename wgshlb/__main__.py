@@ -1,0 +1,25 @@
+"""`python -m wgshlb` and the `wgshlb` command. A light module on purpose: the CLI's
+imports (numpy, wgpu) take a while, and Ctrl-C during them must exit 130 quietly, so
+they happen inside the try below rather than before any code of ours runs."""
+
+from __future__ import annotations
+
+import sys
+
+
+def main() -> int:
+    try:
+        from wgshlb.cli import main as cli_main
+
+        code = cli_main()
+    except KeyboardInterrupt:
+        code = 130
+    # CPython marks a KeyboardInterrupt that leaves any exec()'d string (dataclasses and
+    # namedtuple exec code while modules import) as unhandled, and under `python -m` then
+    # dies by SIGINT at exit although it was caught here. One exec() clears the mark.
+    exec("pass")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
