@@ -63,7 +63,7 @@ BAD_SCENES = [
     (MATERIAL + ACTOR.replace('"sphere"', '"missing.obj"'), 11, "missing.obj"),
     (MATERIAL + ACTOR.replace('"red"', '"blue"'), 12, "unknown material 'blue'"),
     (MATERIAL + ACTOR + "position = [1.0, inf, 0.0]\n", 13, "finite"),
-    (MATERIAL + ACTOR + "scale = [1.0, 2.0]\n", 13, "list of 3 numbers"),
+    (MATERIAL + ACTOR + "scale = [1.0, 2.0]\n", 13, "vec3 takes 3 values"),
     (MATERIAL + ACTOR + "colour = 3\n", 13, "unknown key"),
     ('[[lights]]\ntype = "laser"\n\n' + MATERIAL + ACTOR, 7, "expected one of directional"),
     (MATERIAL + ACTOR + "visible = 1\n", 13, "true or false"),

@@ -6,9 +6,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from wgshlb import files
 from wgshlb.language.cache import ParseCache
 from wgshlb.language.library import Library, load_library
-from wgshlb.material import Material, MaterialValueError
+from wgshlb.material import Material, MaterialValuesError
 from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError, builtin_mesh, load_obj
 from wgshlb.scene.scene_file import SceneFile
 
@@ -35,9 +36,17 @@ class BuiltScene:
     actors: list[RenderActor]
 
 
-def scene_library(file: SceneFile, cache: ParseCache | None = None) -> Library:
-    """The shaders the scene's `shaders` paths name, relative to the scene file."""
-    library = load_library([file.folder / p for p in file.scene.shaders], cache)
+def scene_library(file: SceneFile, cache: ParseCache | None = None,
+                  root: Path | None = None) -> Library:
+    """The shaders the scene's `shaders` paths name, relative to the scene file; a path
+    the policy refuses (files.shader_files) is an error at the `shaders` key, unread."""
+    paths: list[Path] = []
+    for entry in file.scene.shaders:
+        try:
+            paths += files.shader_files(file.folder / entry, root, shown=entry)
+        except files.PathRefused as error:
+            file.error(("shaders",), f"shaders: {error}")
+    library = load_library(paths, cache)
     for diagnostic in library.diagnostics:
         file.diagnostics.append(diagnostic)
     return library
@@ -54,25 +63,27 @@ def build_materials(file: SceneFile, library: Library) -> dict[str, Material]:
                        f"(the library has: {known})")
             continue
         material = Material(shader)
-        for key, value in spec.values.items():
-            path = ("materials", name, key)
-            try:
-                material[key] = value
-            except KeyError as error:
-                file.error(path, f"materials.{name}.{key}: {error.args[0]}")
-            except (MaterialValueError, TypeError, ValueError) as error:
-                file.error(path, f"materials.{name}.{key}: {error}")
+        try:
+            material.update(spec.values)  # as a whole: any key order, defaults included
+        except MaterialValuesError as error:
+            for key, problem in error.errors.items():
+                reason = problem.args[0] if isinstance(problem, KeyError) else problem.reason
+                file.error(("materials", name, key), f"materials.{name}.{key}: {reason}")
         materials[name] = material
     return materials
 
 
 def _mesh(file: SceneFile, kind: str, tessellation: int | None, index: int,
-          cache: dict[str, MeshData]) -> tuple[str, MeshData] | None:
+          cache: dict[str, MeshData], root: Path | None = None) -> tuple[str, MeshData] | None:
     """The actor's mesh and the key under which actors share it."""
     if kind in BUILTIN_MESHES:
         key = f"{kind}:{tessellation}"
-    elif kind.lower().endswith(".obj"):
-        key = str((file.folder / kind).resolve())
+    elif files.has_suffix(kind, files.OBJ_SUFFIX):
+        try:
+            key = str(files.mesh_file(file.folder / kind, root, shown=kind))
+        except files.PathRefused as error:
+            file.error(("actors", index, "mesh"), f"actors[{index}].mesh: {error}")
+            return None
     else:
         file.error(("actors", index, "mesh"),
                    f"actors[{index}].mesh: unknown mesh '{kind}' (built-in: "
@@ -88,14 +99,16 @@ def _mesh(file: SceneFile, kind: str, tessellation: int | None, index: int,
     return key, cache[key]
 
 
-def build_scene(file: SceneFile, cache: ParseCache | None = None) -> BuiltScene:
-    """Everything the renderer needs; raises DiagnosticError listing every problem."""
-    library = scene_library(file, cache)
+def build_scene(file: SceneFile, cache: ParseCache | None = None,
+                root: Path | None = None) -> BuiltScene:
+    """Everything the renderer needs; raises DiagnosticError listing every problem. With
+    a root, every path the scene names must resolve inside it."""
+    library = scene_library(file, cache, root)
     materials = build_materials(file, library)
     meshes: dict[str, MeshData] = {}
     actors: list[RenderActor] = []
     for index, actor in enumerate(file.scene.actors):
-        mesh = _mesh(file, actor.mesh, actor.tessellation, index, meshes)
+        mesh = _mesh(file, actor.mesh, actor.tessellation, index, meshes, root)
         material = materials.get(actor.material)
         if mesh is None or material is None:
             continue

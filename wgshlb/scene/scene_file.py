@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import re
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
@@ -11,7 +10,10 @@ from typing import Any
 
 import tomli_w
 
+from wgshlb import files
 from wgshlb.diagnostics import Diagnostic, DiagnosticError, SourceFile
+from wgshlb.language.types import TYPES, PropertyType
+from wgshlb.language.values import ValueRuleError, coerce, float_number
 from wgshlb.scene.model import (
     FALLOFFS,
     LIGHT_TYPES,
@@ -99,32 +101,25 @@ class _Reader:
         self.file.error(self.path + (key,), f"{_name(self.path + (key,))}: {message}")
 
     def number(self, key: str, default: float, positive: bool = False) -> float:
-        value = self.table.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            self._fail(key, f"expected a number, got {value!r}")
-            return default
-        if not math.isfinite(value):
-            self._fail(key, f"must be finite, got {value}")
+        try:
+            value = float_number(self.table.get(key, default))
+        except ValueRuleError as error:
+            self._fail(key, str(error))
             return default
         if positive and value <= 0:
             self._fail(key, f"must be greater than 0, got {value}")
             return default
-        return float(value)
+        return value
 
     def vector(self, key: str, default: tuple, size: int, color: bool = False) -> tuple:
-        value = self.table.get(key, default)
-        sizes = (3, 4) if color else (size,)
-        if not isinstance(value, list | tuple) or len(value) not in sizes or any(
-            isinstance(v, bool) or not isinstance(v, int | float) for v in value
-        ):
-            wanted = " or ".join(str(s) for s in sizes)
-            self._fail(key, f"expected a list of {wanted} numbers, got {value!r}")
+        """A vec2, vec3 or color, by the rule of property values (a color of 3 gets alpha
+        1; one number fills every component)."""
+        value_type = PropertyType(TYPES["color" if color else f"vec{size}"])
+        try:
+            return coerce(value_type, self.table.get(key, default))
+        except ValueRuleError as error:
+            self._fail(key, str(error))
             return default
-        if not all(math.isfinite(v) for v in value):
-            self._fail(key, f"must be finite, got {value}")
-            return default
-        values = tuple(float(v) for v in value)
-        return values + (1.0,) if color and len(values) == 3 else values
 
     def choice(self, key: str, default: str, choices: tuple[str, ...]) -> str:
         value = self.table.get(key, default)
@@ -217,12 +212,8 @@ def _material(file: SceneFile, name: str, table: Any) -> MaterialSpec | None:
         return None
     read = _Reader(file, table, path)
     shader = read.string("shader")
+    # The values are checked against the shader's properties once the library is loaded.
     values = {k: v for k, v in table.items() if k != "shader"}
-    for key, value in values.items():
-        numbers = value if isinstance(value, list) else [value]
-        flat = [x for v in numbers for x in (v if isinstance(v, list) else [v])]
-        if any(isinstance(x, float) and not math.isfinite(x) for x in flat):
-            read._fail(key, f"must be finite, got {value}")
     return None if shader is None else MaterialSpec(shader, values)
 
 
@@ -299,14 +290,23 @@ def parse_scene(source: SourceFile) -> SceneFile:
     return file
 
 
-def load_scene(path: Path) -> SceneFile:
-    """Read and parse a scene file; raises DiagnosticError for any error."""
+def load_scene(path: Path, root: Path | None = None) -> SceneFile:
+    """Read and parse a scene file (a regular file of at most files.SCENE_LIMIT bytes,
+    inside `root` when one is given); raises DiagnosticError for any error."""
+    def fail(message: str) -> DiagnosticError:
+        return DiagnosticError([Diagnostic(str(path), 1, 1, message)])
+
     try:
-        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is not TOML
-    except (OSError, UnicodeDecodeError) as error:
-        reason = error.strerror if isinstance(error, OSError) else "not UTF-8 text"
-        raise DiagnosticError([Diagnostic(str(path), 1, 1, f"cannot read scene: {reason}")]) \
-            from None
+        files.confine(path, root)
+        data = files.read_input(path, files.SCENE_LIMIT)
+    except files.PathRefused as error:
+        raise fail(str(error)) from None
+    except files.ReadError as error:
+        raise fail(f"cannot read scene: {error.reason}") from None
+    try:
+        text = data.decode("utf-8-sig")  # a byte-order mark is not TOML
+    except UnicodeDecodeError:
+        raise fail("cannot read scene: not UTF-8 text") from None
     file = parse_scene(SourceFile(str(path), text))
     file.raise_errors()
     return file
