@@ -426,6 +426,13 @@ def test_set_shader_keeps_the_invariant_and_says_what_it_dropped() -> None:
     assert invariant_holds(material)
 
 
+def test_the_readme_example_toon_clamps_partial_intensity() -> None:
+    toon = load_library([ROOT / "assets/shaders"]).shaders["Toon"]
+    clamped = Material(toon).set("fullIntensity", 0.2)
+    assert {k: v.item() for k, v in clamped.items()} == {
+        "partialIntensity": pytest.approx(0.2)}
+
+
 def test_the_dependency_graph_is_kept_on_the_shader() -> None:
     library = load_library([ROOT / "assets/shaders"])
     toon = library.shaders["Toon"]
