@@ -332,7 +332,11 @@ def test_ctrl_c_during_start_up_and_rendering(delay: float, tmp_path: Path) -> N
     process.send_signal(signal.SIGINT)
     stdout, stderr = process.communicate(timeout=120)
     assert "Traceback" not in stderr
-    if process.returncode != 130:
+    if process.returncode == -signal.SIGINT:
+        # Before Python installs its own handler (the first milliseconds of the
+        # interpreter, on a loaded machine), the default action ends it: silently.
+        assert stderr == ""
+    elif process.returncode != 130:
         # It had finished before the signal came: then it rendered (or reported, say, a
         # missing adapter) as it would have anyway.
         assert process.returncode in (0, 1), (process.returncode, stderr)
