@@ -2,16 +2,53 @@
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from types import FrameType
 
 import pytest
 
+from wgshlb.diagnostics import SourceFile
 from wgshlb.gpu.device import NoAdapterError, choose_adapter
-from wgshlb.language.library import Library, load_library
+from wgshlb.language.library import Library, load_library, parse_source
+from wgshlb.language.model import Shader
 from wgshlb.render.renderer import Renderer
 
 ROOT = Path(__file__).resolve().parent.parent
+MAIN = "Method { color MainShader() { return vec4(1.0); } }"
+
+
+def shader_with(properties: str, name: str = "S") -> Shader:
+    """A valid shader of the given Property block text (and a trivial MainShader)."""
+    shaders, diagnostics = parse_source(SourceFile(f"{name}.shlb", f"Shader {name} {{ "
+                                                   f"Property {{ {properties} }} {MAIN} }}"))
+    assert not diagnostics, [d.format() for d in diagnostics]
+    return shaders[0]
+
+
+class Hang(Exception):
+    pass
+
+
+@contextmanager
+def hang_guard(seconds: float = 10.0) -> Iterator[None]:
+    """Raise Hang if the block runs longer than `seconds` (a guard, not a benchmark)."""
+    if not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def expired(signum: int, frame: FrameType | None) -> None:
+        raise Hang(f"still running after {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def require_adapter() -> None:

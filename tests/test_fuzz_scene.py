@@ -100,6 +100,13 @@ def fuzzed_scenes(draw: st.DrawFn, shaders: Path) -> str:
     return tomli_w.dumps(data)
 
 
+def all_types_folder(tmp_path: Path) -> Path:
+    folder = tmp_path / "all"
+    folder.mkdir(exist_ok=True)
+    (folder / "all.shlb").write_text(ALL_TYPES)
+    return folder
+
+
 def check_scene_text(text: str, path: str) -> None:
     file = parse_scene(SourceFile(path, text))
     diagnostics = list(file.diagnostics)
@@ -131,10 +138,7 @@ def test_the_all_types_shader_is_valid(tmp_path: Path) -> None:
 @given(data=st.data())
 def test_random_values_at_every_key_give_diagnostics(data: st.DataObject,
                                                      tmp_path: Path) -> None:
-    shaders = tmp_path / "all"
-    shaders.mkdir(exist_ok=True)
-    (shaders / "all.shlb").write_text(ALL_TYPES)
-    text = data.draw(fuzzed_scenes(shaders))
+    text = data.draw(fuzzed_scenes(all_types_folder(tmp_path)))
     check_scene_text(text, str(tmp_path / "fuzzed.toml"))
 
 
@@ -143,11 +147,8 @@ def test_random_values_at_every_key_give_diagnostics(data: st.DataObject,
 @given(data=st.data())
 def test_render_cli_on_fuzzed_scenes_never_shows_a_traceback(data: st.DataObject,
                                                             tmp_path: Path) -> None:
-    shaders = tmp_path / "all"
-    shaders.mkdir(exist_ok=True)
-    (shaders / "all.shlb").write_text(ALL_TYPES)
     scene = tmp_path / "fuzzed.toml"
-    scene.write_text(data.draw(fuzzed_scenes(shaders)))
+    scene.write_text(data.draw(fuzzed_scenes(all_types_folder(tmp_path))))
     result = subprocess.run(
         [sys.executable, "-m", "wgshlb.cli", "render", str(scene), "-o", str(tmp_path / "x.png"),
          "--size", "32", "16"], capture_output=True, text=True, timeout=300, cwd=ROOT)

@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomli_w
+from conftest import MAIN, shader_with
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from wgshlb.diagnostics import DiagnosticError, SourceFile
 from wgshlb.language.library import load_library, parse_source
-from wgshlb.language.model import Shader
 from wgshlb.language.types import TYPES, PropertyType
 from wgshlb.language.values import FLOAT32_MAX, ValueRuleError, coerce
 from wgshlb.material import Material, MaterialValueError, MaterialValuesError
@@ -26,14 +26,6 @@ from wgshlb.scene.build import build_scene
 from wgshlb.scene.scene_file import parse_scene
 
 ROOT = Path(__file__).resolve().parent.parent
-MAIN = "Method { color MainShader() { return vec4(1.0); } }"
-
-
-def one_shader(properties: str, name: str = "S") -> Shader:
-    shaders, diagnostics = parse_source(SourceFile("v.shlb", f"Shader {name} {{ Property {{ "
-                                                   f"{properties} }} {MAIN} }}"))
-    assert not diagnostics, [d.format() for d in diagnostics]
-    return shaders[0]
 
 
 # --- the rule, type by type (an independent table, not the implementation's) ---
@@ -172,7 +164,7 @@ def declaration(prop_type: PropertyType) -> str:
 
 
 def api_verdict(prop_type: PropertyType, value: object) -> tuple | str:
-    material = Material(one_shader(declaration(prop_type)))
+    material = Material(shader_with(declaration(prop_type)))
     before = material.tobytes()
     try:
         material["p"] = value
@@ -256,7 +248,7 @@ def test_float32_overflow_in_defaults_is_an_error_at_its_line() -> None:
 
 
 def test_api_refuses_integers_beyond_32_bits() -> None:
-    material = Material(one_shader("uint u\n int i"))
+    material = Material(shader_with("uint u\n int i"))
     for name, value in (("u", 2**32 + 5), ("i", 3_000_000_000), ("i", -(2**31) - 1)):
         with pytest.raises(MaterialValueError, match="32 bits") as caught:
             material[name] = value
@@ -348,7 +340,7 @@ CHAIN = ("float top {1.0} (0, 1)\n float mid {0.5} (0, top)\n float low {0.25} (
 
 
 def test_moving_a_bound_clamps_its_dependents_and_says_which() -> None:
-    material = Material(one_shader(CHAIN))
+    material = Material(shader_with(CHAIN))
     clamped = material.set("top", 0.2)
     # mid (0, top) follows top, low (0, mid) follows mid, band (low, top) both
     assert {k: v.tolist() for k, v in clamped.items()} == pytest.approx(
@@ -360,7 +352,7 @@ def test_moving_a_bound_clamps_its_dependents_and_says_which() -> None:
 
 
 def test_a_write_leaving_an_empty_range_is_refused_and_changes_nothing() -> None:
-    material = Material(one_shader("float a {0.2} (0, 1)\n float b {0.5} (a, c)\n"
+    material = Material(shader_with("float a {0.2} (0, 1)\n float b {0.5} (a, c)\n"
                                    "float c {0.8} (0, 1)"))
     before, version = material.tobytes(), material.version
     for name, value in (("c", 0.1), ("a", 0.9)):
@@ -390,7 +382,7 @@ writes = st.lists(st.tuples(st.sampled_from(["top", "mid", "low", "steps", "tota
 @settings(max_examples=300, deadline=None)
 @given(sequence=writes)
 def test_every_value_stays_in_range_after_any_sequence_of_writes(sequence) -> None:
-    material = Material(one_shader(CHAIN))
+    material = Material(shader_with(CHAIN))
     for name, value in sequence:
         before = material.tobytes()
         try:
@@ -401,7 +393,7 @@ def test_every_value_stays_in_range_after_any_sequence_of_writes(sequence) -> No
 
 
 def test_update_is_all_or_nothing_and_names_every_problem() -> None:
-    material = Material(one_shader(CHAIN))
+    material = Material(shader_with(CHAIN))
     before = material.tobytes()
     with pytest.raises(MaterialValuesError) as caught:
         material.update({"top": 0.1, "mid": 0.5, "nothing": 1, "total": 2**40})
@@ -413,10 +405,10 @@ def test_update_is_all_or_nothing_and_names_every_problem() -> None:
 
 
 def test_set_shader_keeps_the_invariant_and_says_what_it_dropped() -> None:
-    material = Material(one_shader("float full {1} (0, 1)\n float partial {0.5} (0, 1)"))
+    material = Material(shader_with("float full {1} (0, 1)\n float partial {0.5} (0, 1)"))
     material["full"] = 0.2
     material["partial"] = 0.9  # no dependency in this shader
-    toon_like = one_shader("float full {1} (0, 1)\n float partial {0.5} (0, full)\n"
+    toon_like = shader_with("float full {1} (0, 1)\n float partial {0.5} (0, full)\n"
                            "float third {0.8} (0, full)", "T")
     dropped = material.set_shader(toon_like)
     assert dropped == ["partial"]  # 0.9 is outside 0..0.2; its default 0.5 is clamped too
