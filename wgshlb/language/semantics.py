@@ -45,6 +45,12 @@ def _default_value(value_type: ValueType) -> tuple[float, ...]:
     return (zero,) * value_type.components
 
 
+def _value_kind(prop_type: PropertyType) -> str:
+    """The expression kind of a property's value: int and uint are both `int`."""
+    scalar = prop_type.element.scalar
+    return scalar if scalar in ("float", "bool") else "int"
+
+
 class _AlreadyReported(EvaluationError):
     """A reference to a property whose own error was reported: nothing more to say."""
 
@@ -169,9 +175,8 @@ class _ShaderChecker:
         value: Value | None
         try:
             if decl.initializer is None:
-                kind = {"float": "float", "bool": "bool"}.get(prop_type.element.scalar, "int")
                 value = Value(_default_value(prop_type.element) * max(prop_type.array_length, 1),
-                              kind)
+                              _value_kind(prop_type))
             else:
                 parts = [self._evaluate(e) for e in decl.initializer]
                 value = self.shape_default(decl, prop_type, parts)
@@ -187,16 +192,14 @@ class _ShaderChecker:
         self, decl: PropertyDecl, prop_type: PropertyType, parts: list[Value]
     ) -> Value | None:
         """Fit an initializer's values to the property's type, or report why not."""
-        element = prop_type.element
         # true/false stay booleans, so that a number property refuses them.
         components = [bool(c) if p.kind == "bool" else c for p in parts for c in p.components]
         offset = decl.initializer_offset
         if not parts:
             self.error(offset, f"empty default for {prop_type.shlb} '{decl.name}'")
             return None
-        kind = {"float": "float", "bool": "bool"}.get(element.scalar, "int")
         try:
-            return Value(coerce(prop_type, components), kind)
+            return Value(coerce(prop_type, components), _value_kind(prop_type))
         except ValueRuleError as error:
             self.error(offset, f"default of '{decl.name}': {error}")
             return None
