@@ -9,5 +9,7 @@ python -c "import atheris" 2>/dev/null || python -m pip install -q atheris 2>/de
 
 echo "== ruff"
 ruff check wgshlb tests scripts
+echo "== lint-imports"
+lint-imports
 echo "== pytest"
 python -m pytest -q -rs -p no:cacheprovider "$@"

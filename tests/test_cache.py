@@ -22,6 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from wgshlb.diagnostics import SourceFile
+from wgshlb.glsl.targets import VULKAN
 from wgshlb.language.cache import (
     MAX_ENTRY_BYTES,
     InvalidEntry,
@@ -347,7 +348,8 @@ def test_a_planted_pickle_does_not_run(tmp_path: Path) -> None:
     cache = ParseCache(folder)
     entries = []
     for path in sorted((ROOT / "assets/shaders").glob("*.shlb")):  # as `wgshlb check` reads
-        key = cache.key(SourceFile(f"assets/shaders/{path.name}", path.read_text()))
+        key = cache.key(SourceFile(f"assets/shaders/{path.name}", path.read_text()),
+                        VULKAN.language_rules)
         entry = cache.entry_path(key)
         entry.parent.mkdir(parents=True, exist_ok=True)
         for planted in (entry, entry.with_suffix(".pickle")):  # this format's name, and the old

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from glslang_oracle import Disassembly, compile_to_disassembly, missing_tools
 
-from wgshlb.glsl.templates import expand
+from wgshlb.glsl.targets import VULKAN
 from wgshlb.render.frame_data import (
     ACTOR_DTYPE,
     CAMERA_DTYPE,
@@ -28,7 +28,7 @@ def vertex_stage() -> Disassembly:
         print(f"\nskipped: {reason}")
         pytest.skip(reason)
     # glslang's -S frag would reject the vertex stage's outputs; compile it as a vertex one.
-    source = expand("vertex.glsl")
+    source = VULKAN.vertex_source()
     return Disassembly.parse(compile_to_disassembly(source, stage="vert"))
 
 

@@ -27,7 +27,9 @@ from conftest import hang_guard
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from wgshlb.diagnostics import Diagnostic, SourceFile
+from wgshlb.diagnostics import Diagnostic, DiagnosticError, SourceFile
+from wgshlb.glsl.assemble import assemble_fragment
+from wgshlb.glsl.targets import TARGETS, Target
 from wgshlb.language.cache import ParseCache
 from wgshlb.language.library import Library, load_library, parse_source
 from wgshlb.language.model import Shader
@@ -283,11 +285,24 @@ def test_huge_array_length_is_an_error(length: str) -> None:
     assert not shaders and "at most 4096 elements" in diagnostic.message
 
 
-def test_block_over_64_kib_is_an_error() -> None:
-    text = shader_with("vec4 a[4096] vec4 b[100]")
-    shaders, diagnostics = parse_source(SourceFile("big.shlb", text))
-    (diagnostic,) = diagnostics
-    assert not shaders and "needs 67136 bytes" in diagnostic.message
+@pytest.mark.parametrize("target", TARGETS.values(), ids=lambda target: target.name)
+def test_block_over_the_target_limit_is_an_error(target: Target) -> None:
+    # 64 KiB is vulkan's (WebGPU's) limit; gl's is 16 KiB. The language has none of its
+    # own, so the block size is the target's check, run by the assembly too.
+    fits = shader_with(f"vec4 a[{target.max_block_size // 16}]")
+    (shader,), diagnostics = parse_source(SourceFile("fits.shlb", fits), target.language_rules)
+    assert not diagnostics and target.check(shader) == []
+    assemble_fragment(shader, target)
+    text = shader_with(f"vec4 a[{target.max_block_size // 16}] vec4 b[100]")
+    (shader,), diagnostics = parse_source(SourceFile("big.shlb", text), target.language_rules)
+    assert not diagnostics
+    (diagnostic,) = target.check(shader)
+    check_diagnostics("big.shlb", text, [diagnostic])
+    assert (diagnostic.line, diagnostic.col) == (1, 8)  # the shader's name
+    assert f"needs {target.max_block_size + 1600} bytes" in diagnostic.message
+    with pytest.raises(DiagnosticError) as refused:
+        assemble_fragment(shader, target)
+    assert refused.value.diagnostics == [diagnostic]
 
 
 def test_parse_cache_stores_the_deepest_valid_expression(tmp_path: Path) -> None:

@@ -3,11 +3,13 @@ case is reported at its exact line and column."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
 
 from wgshlb.diagnostics import SourceFile
+from wgshlb.glsl.targets import VULKAN
 from wgshlb.language.library import load_library, parse_source
 from wgshlb.language.model import Shader
 
@@ -16,7 +18,9 @@ MAIN = "Method { color MainShader() { return vec4(1.0); } }"
 
 
 def parse_text(text: str, path: str = "case.shlb") -> tuple[list[Shader], list]:
-    return parse_source(SourceFile(path, text))
+    """Checked as the command line and the renderer check: for the vulkan target, whose
+    template names are reserved (tests/test_targets.py covers every target)."""
+    return parse_source(SourceFile(path, text), VULKAN.language_rules)
 
 
 def only_shader(text: str) -> Shader:
@@ -285,3 +289,21 @@ def test_unsigned_array_sizes_are_sizes() -> None:
                          "float f(float a[2u]) { return a[0]; }\n" + MAIN[9:] + " }")
     assert shader.property("w").type.array_length == 4
     assert shader.functions[0].parameters[0].array_length == 2
+
+
+def test_model_objects_are_immutable_cache_keys() -> None:
+    text = (CORPUS / "expressions.shlb").read_text()
+    first, second = only_shader(text), only_shader(text)
+    assert first == second and hash(first) == hash(second)
+    assert {first: "pipeline"}[second] == "pipeline"
+    prop, function = first.properties[0], first.functions[0]
+    assert isinstance(first.properties, tuple) and isinstance(first.functions, tuple)
+    for obj, field in ((first, "name"), (first, "properties"), (prop, "default"),
+                       (prop, "range"), (function, "end")):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(obj, field, None)
+    assert hash(prop) == hash(second.properties[0]) and hash(function)
+    with pytest.raises(TypeError):
+        first.dependencies["full"] = ()  # type: ignore[index]
+    assert list(first.dependencies) == [name for name, _ in first.dependency_graph]
+    assert first.dependencies["full"] == ("partial",)

@@ -75,7 +75,8 @@ def material_ref(member: MemberLayout) -> str:
     """What method code's `material.NAME` reads: the block member, or for the types naga
     refuses in a uniform block (bool, mat2) the private global wgshlb_loadMaterial() fills
     and the assembler rewrites `material.NAME` to."""
-    if member.type.element.needs_conversion:
+    element = member.type.element
+    if element.scalar == "bool" or (element.is_matrix and element.rows == 2):  # naga's rule
         return converted_name(member)
     return f"material.{member.name}"
 

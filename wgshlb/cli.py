@@ -12,8 +12,10 @@ from pathlib import Path
 
 from wgshlb import __version__, files
 from wgshlb.diagnostics import Diagnostic, DiagnosticError
-from wgshlb.glsl.assemble import assemble_fragment
+from wgshlb.glsl.assemble import AssembledShader, assemble_fragment
 from wgshlb.glsl.compile import CompilerUnavailable, IsolatedCompiler
+from wgshlb.glsl.glslang_check import GlslangUnavailable, glslang_diagnostics
+from wgshlb.glsl.targets import DEFAULT_TARGET, TARGETS, VULKAN, Target
 from wgshlb.gpu.device import NoAdapterError
 from wgshlb.language.cache import default_cache
 from wgshlb.language.library import load_library, parse_source, read_source
@@ -37,14 +39,36 @@ def _print_diagnostics(diagnostics: list[Diagnostic]) -> None:
         print(diagnostic.format(), file=sys.stderr)
 
 
+def _assembled(shaders: list[Shader], target: Target,
+               diagnostics: list[Diagnostic]) -> list[AssembledShader]:
+    """Each shader's fragment stage for `target`; what the target refuses goes to
+    `diagnostics` instead."""
+    assembled = []
+    for shader in shaders:
+        try:
+            assembled.append(assemble_fragment(shader, target))
+        except DiagnosticError as error:
+            diagnostics += error.diagnostics
+    return assembled
+
+
 def cmd_check(args: argparse.Namespace) -> int:
+    target = TARGETS[args.target]
     cache = default_cache()
-    library = load_library(args.paths or [DEFAULT_SHADERS], cache)
+    library = load_library(args.paths or [DEFAULT_SHADERS], cache, target.language_rules)
     diagnostics = list(library.diagnostics)
-    if library.shaders:
+    stages = _assembled(list(library.shaders.values()), target, diagnostics)
+    if stages and target is VULKAN:
         with IsolatedCompiler() as compiler:
-            for shader in library.shaders.values():
-                diagnostics += compiler.compile(assemble_fragment(shader))
+            for assembled in stages:
+                diagnostics += compiler.compile(assembled)
+    elif stages:  # wgpu runs only the vulkan target: the others are compiled by glslang
+        try:
+            for assembled in stages:
+                diagnostics += glslang_diagnostics(assembled)
+        except GlslangUnavailable as error:
+            print(f"wgshlb: {error}", file=sys.stderr)
+            return 1
     _print_diagnostics(diagnostics)
     errors = len(diagnostics)
     print(f"checked {len(library.files)} file(s), {len(library.shaders)} shader(s): "
@@ -54,13 +78,14 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 1 if errors else 0
 
 
-def _file_shaders(path: Path, name: str | None) -> list[Shader] | int:
-    """The shaders of one file (or the one named), or the exit code after errors."""
+def _file_shaders(path: Path, name: str | None, target: Target) -> list[Shader] | int:
+    """The shaders of one file (or the one named) checked for `target`, or the exit code
+    after errors."""
     source = read_source(path)
     if isinstance(source, Diagnostic):
         _print_diagnostics([source])
         return 1
-    shaders, diagnostics = parse_source(source)
+    shaders, diagnostics = parse_source(source, target.language_rules)
     _print_diagnostics(diagnostics)
     if diagnostics:
         return 1
@@ -123,10 +148,14 @@ def _layout_table(shader: Shader, layout: BlockLayout) -> str:
 
 
 def cmd_layout(args: argparse.Namespace) -> int:
-    shaders = _file_shaders(args.file, args.shader)
+    target = TARGETS[args.target]
+    shaders = _file_shaders(args.file, args.shader, target)
     if isinstance(shaders, int):
         return shaders
-    layouts = [(s, layout_block(s.properties, args.rules)) for s in shaders]
+    problems = [d for s in shaders for d in target.check(s)]  # a block over its limit
+    if problems:
+        raise DiagnosticError(problems)
+    layouts = [(s, layout_block(s.properties, args.rules, target.storage)) for s in shaders]
     if args.json:
         print(json.dumps({"shaders": [_layout_json(s, lay) for s, lay in layouts]}, indent=2))
     else:
@@ -135,10 +164,14 @@ def cmd_layout(args: argparse.Namespace) -> int:
 
 
 def cmd_glsl(args: argparse.Namespace) -> int:
-    shaders = _file_shaders(args.file, args.shader)
+    target = TARGETS[args.target]
+    shaders = _file_shaders(args.file, args.shader, target)
     if isinstance(shaders, int):
         return shaders
-    texts = [assemble_fragment(s).glsl for s in shaders]
+    diagnostics: list[Diagnostic] = []
+    texts = [a.glsl for a in _assembled(shaders, target, diagnostics)]
+    if diagnostics:
+        raise DiagnosticError(diagnostics)
     if len(texts) == 1:
         sys.stdout.write(texts[0])
     else:
@@ -219,21 +252,29 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"wgshlb {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
+    target_help = ("the GLSL target: vulkan (wgpu/naga, the default) or gl (OpenGL 4.5; "
+                   "compiled by glslang)")
     check = commands.add_parser("check", help="parse, lay out and compile shaders")
     check.add_argument("paths", nargs="*", type=Path,
                        help=f".shlb files or folders (default: {DEFAULT_SHADERS})")
+    check.add_argument("--target", choices=TARGETS, default=DEFAULT_TARGET.name,
+                       help=target_help)
     check.set_defaults(run=cmd_check)
 
     layout = commands.add_parser("layout", help="print a shader's material block layout")
     layout.add_argument("file", type=Path)
     layout.add_argument("--shader", help="only this shader of the file")
     layout.add_argument("--rules", choices=RULES, default="std140")
+    layout.add_argument("--target", choices=TARGETS, default=DEFAULT_TARGET.name,
+                        help="whose std140 declared types (glsl_type) to show")
     layout.add_argument("--json", action="store_true", help="machine-readable output")
     layout.set_defaults(run=cmd_layout)
 
     glsl = commands.add_parser("glsl", help="print a shader's assembled GLSL")
     glsl.add_argument("file", type=Path)
     glsl.add_argument("--shader", help="only this shader of the file")
+    glsl.add_argument("--target", choices=TARGETS, default=DEFAULT_TARGET.name,
+                      help=target_help)
     glsl.set_defaults(run=cmd_glsl)
 
     render = commands.add_parser("render", help="render a scene offscreen to a PNG")

@@ -7,7 +7,7 @@ from functools import cache
 
 from wgshlb.diagnostics import Diagnostic, at
 from wgshlb.glsl.assemble import AssembledShader
-from wgshlb.glsl.templates import TEMPLATE_NAMES, template_text
+from wgshlb.glsl.targets import VULKAN
 from wgshlb.language.model import Shader
 
 _PARSE_ERROR = re.compile(
@@ -113,12 +113,11 @@ _SIGNATURE = re.compile(r"^\w+\s+(\w+)\s*\(([^)]*)\)\s*\{", re.M)
 def _template_out_parameters() -> dict[str, set[int]]:
     """The template functions with out/inout parameters (lightVector...), by index."""
     outs = {}
-    for name in TEMPLATE_NAMES:
-        for match in _SIGNATURE.finditer(template_text(name)):
-            parameters = [p.split() for p in match[2].split(",") if p.strip()]
-            indices = {i for i, words in enumerate(parameters) if {"out", "inout"} & set(words)}
-            if indices:
-                outs[match[1]] = indices
+    for match in _SIGNATURE.finditer(VULKAN.scope_text):  # naga compiles only that target
+        parameters = [p.split() for p in match[2].split(",") if p.strip()]
+        indices = {i for i, words in enumerate(parameters) if {"out", "inout"} & set(words)}
+        if indices:
+            outs[match[1]] = indices
     return outs
 
 

@@ -2,28 +2,18 @@
 
 from __future__ import annotations
 
-import numpy as np
 import wgpu
 
-from wgshlb.glsl.templates import expand
+from wgshlb.glsl.bindings import vertex_buffer_layout
+from wgshlb.glsl.targets import VULKAN
 
 DEPTH_FORMAT = "depth32float"
-
-# One interleaved vertex: position (vec3), normal (vec3), color (vec4).
-VERTEX_DTYPE = np.dtype([("position", "<f4", 3), ("normal", "<f4", 3), ("color", "<f4", 4)])
-VERTEX_LAYOUT = {
-    "array_stride": VERTEX_DTYPE.itemsize,
-    "step_mode": "vertex",
-    "attributes": [
-        {"format": "float32x3", "offset": VERTEX_DTYPE.fields["position"][1], "shader_location": 0},
-        {"format": "float32x3", "offset": VERTEX_DTYPE.fields["normal"][1], "shader_location": 1},
-        {"format": "float32x4", "offset": VERTEX_DTYPE.fields["color"][1], "shader_location": 2},
-    ],
-}
+VERTEX_LAYOUT = vertex_buffer_layout()
 
 
 def vertex_module(device: wgpu.GPUDevice) -> wgpu.GPUShaderModule:
-    return device.create_shader_module(code=expand("vertex.glsl"), label="actor_vert")
+    """The vulkan target's vertex stage: wgpu runs only that target."""
+    return device.create_shader_module(code=VULKAN.vertex_source(), label="actor_vert")
 
 
 def create_material_pipeline(

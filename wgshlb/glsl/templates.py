@@ -1,29 +1,31 @@
-"""The GLSL template files in wgshlb/shaders/ and their two directives.
+"""The GLSL template files in wgshlb/shaders/, their two directives and their values.
 
 `//@include FILE` pastes another template; `//@insert NAME` marks where generated code
-(the material block, the user's methods...) goes.
+(the material block's members, the user's methods...) goes. `$name` is a value the target
+fills in (a binding, the light count, the vertex inputs: `Target.template_values`), so no
+template writes a number of the binding contract itself.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
 SHADERS_DIR = Path(__file__).resolve().parent.parent / "shaders"
 
-# Every template whose global names a user's code shares a scope with.
-TEMPLATE_NAMES = (
-    "frame_blocks.glsl",
-    "material_block.glsl",
-    "fragment_inputs.glsl",
-    "lighting.glsl",
-    "fragment.glsl",
-)
+FRAGMENT_TEMPLATE = "fragment.glsl"
+MATERIAL_TEMPLATE = "material_block.glsl"  # inserted into the fragment stage per shader
+VERTEX_TEMPLATE = "vertex.glsl"
 
 _DIRECTIVE = re.compile(r"^//@(include|insert) (\w[\w.]*)\n", re.M)
+_PLACEHOLDER = re.compile(r"\$(\w+)")
+
+
+class TemplateError(KeyError):
+    """A template names a value the target does not define."""
 
 
 @cache
@@ -33,31 +35,45 @@ def template_text(name: str) -> str:
 
 @dataclass(frozen=True)
 class TemplatePart:
-    text: str  # the template's text, or the insert's name
+    text: str  # the template's text, a value filled in, or the insert's name
     template: str
-    line: int  # first line of `text` in `template`
-    is_insert: bool = False
+    line: int  # line of `text`'s first character in `template`
+    kind: str = "text"  # "text" | "value" (a $name filled in) | "insert"
 
 
-def template_parts(name: str) -> Iterator[TemplatePart]:
-    """The template's text runs and insert points, with includes expanded."""
+def _filled(chunk: str, name: str, line: int, values: Mapping[str, str],
+            ) -> Iterator[TemplatePart]:
+    """A run of template text with its `$name`s filled in, each value its own part."""
+    position = 0
+    for match in _PLACEHOLDER.finditer(chunk):
+        if match.start() > position:
+            yield TemplatePart(chunk[position : match.start()], name, line)
+        line += chunk.count("\n", position, match.start())
+        if match[1] not in values:
+            raise TemplateError(f"{name}:{line} names ${match[1]}, which has no value")
+        yield TemplatePart(values[match[1]], name, line, "value")
+        position = match.end()
+    if chunk[position:]:
+        yield TemplatePart(chunk[position:], name, line)
+
+
+def template_parts(name: str, values: Mapping[str, str]) -> Iterator[TemplatePart]:
+    """The template's text runs, values and insert points, with includes expanded."""
     text = template_text(name)
     position, line = 0, 1
     for match in _DIRECTIVE.finditer(text):
         chunk = text[position : match.start()]
-        if chunk:
-            yield TemplatePart(chunk, name, line)
+        yield from _filled(chunk, name, line, values)
         line += chunk.count("\n") + 1
         kind, argument = match.groups()
         if kind == "include":
-            yield from template_parts(argument)
+            yield from template_parts(argument, values)
         else:
-            yield TemplatePart(argument, name, line - 1, is_insert=True)
+            yield TemplatePart(argument, name, line - 1, "insert")
         position = match.end()
-    if text[position:]:
-        yield TemplatePart(text[position:], name, line)
+    yield from _filled(text[position:], name, line, values)
 
 
-def expand(name: str) -> str:
-    """A template with its includes pasted in (for stages without inserts)."""
-    return "".join(part.text for part in template_parts(name) if not part.is_insert)
+def expand(name: str, values: Mapping[str, str]) -> str:
+    """A template with its includes pasted in and its values filled, inserts left out."""
+    return "".join(part.text for part in template_parts(name, values) if part.kind != "insert")

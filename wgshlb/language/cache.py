@@ -1,7 +1,8 @@
 """A cache of checked .shlb files keyed by their content, so unchanged files are not
 parsed again. The key also covers the wgshlb version, the front end's own sources
-(grammar, checks, templates, model) and the stored classes' fields, so a changed wgshlb
-never reads stale results.
+(grammar, checks, model), the stored classes' fields and the rules the checker was given
+(the names a target's templates reserve), so a changed wgshlb or another target never
+reads stale results.
 
 An entry is data, never code: one line of JSON naming the format, its version, the key
 the entry was stored under and the SHA-256 of the rest, then the checked result as JSON.
@@ -47,11 +48,11 @@ from wgshlb.language.model import (
     Reference,
     Shader,
 )
+from wgshlb.language.rules import NO_TARGET, LanguageRules
 from wgshlb.language.types import PropertyType, ValueType
 
 _PACKAGE = Path(__file__).resolve().parent.parent
-_FRONT_END = ("diagnostics.py", "language/*.py", "language/*.lark", "language/*.txt",
-              "shaders/*.glsl")
+_FRONT_END = ("diagnostics.py", "language/*.py", "language/*.lark", "language/*.txt")
 
 FORMAT = "wgshlb-parse-cache"
 FORMAT_VERSION = 1
@@ -313,15 +314,15 @@ class ParseCache:
         self._stores = 0
         self._estimate: int | None = None  # bytes of entries; None until a scan
 
-    def key(self, source: SourceFile) -> str:
-        return hashlib.sha256("\0".join((front_end_version(), source.path, source.text))
-                              .encode("utf-8", "surrogatepass")).hexdigest()
+    def key(self, source: SourceFile, rules: LanguageRules = NO_TARGET) -> str:
+        parts = (front_end_version(), rules.fingerprint, source.path, source.text)
+        return hashlib.sha256("\0".join(parts).encode("utf-8", "surrogatepass")).hexdigest()
 
     def entry_path(self, key: str) -> Path:
         return self.folder / key[:2] / f"{key}{ENTRY_SUFFIX}"
 
-    def check_file(self, source: SourceFile) -> FileResult:
-        key = self.key(source)
+    def check_file(self, source: SourceFile, rules: LanguageRules = NO_TARGET) -> FileResult:
+        key = self.key(source, rules)
         entry = self.entry_path(key)
         result = self._load(entry, key, source)
         if result is not None:
@@ -330,7 +331,7 @@ class ParseCache:
                 os.utime(entry, follow_symlinks=_UTIME_FOLLOWS)  # recently used
             return result
         self.misses += 1
-        result = check_file(source)
+        result = check_file(source, rules)
         self._store(entry, key, result, source)
         return result
 

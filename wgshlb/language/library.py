@@ -11,6 +11,7 @@ from wgshlb import files
 from wgshlb.diagnostics import Diagnostic, SourceFile, at
 from wgshlb.language.model import Shader
 from wgshlb.language.parser import parse
+from wgshlb.language.rules import NO_TARGET, LanguageRules
 from wgshlb.language.semantics import check_shader
 
 if TYPE_CHECKING:
@@ -54,8 +55,8 @@ class FileResult:
     declared: list[tuple[str, int]]
 
 
-def check_file(source: SourceFile) -> FileResult:
-    """Parse and check every shader of one file."""
+def check_file(source: SourceFile, rules: LanguageRules = NO_TARGET) -> FileResult:
+    """Parse and check every shader of one file under a target's `rules`."""
     decls, diagnostics = parse(source)
     result = FileResult([], diagnostics, [])
     first: dict[str, int] = {}
@@ -68,15 +69,16 @@ def check_file(source: SourceFile) -> FileResult:
             continue
         first[decl.name] = decl.offset
         result.declared.append((decl.name, decl.offset))
-        shader, errors = check_shader(source, decl)
+        shader, errors = check_shader(source, decl, rules)
         diagnostics += errors
         if shader is not None:
             result.shaders.append(shader)
     return result
 
 
-def parse_source(source: SourceFile) -> tuple[list[Shader], list[Diagnostic]]:
-    result = check_file(source)
+def parse_source(source: SourceFile, rules: LanguageRules = NO_TARGET,
+                 ) -> tuple[list[Shader], list[Diagnostic]]:
+    result = check_file(source, rules)
     return result.shaders, result.diagnostics
 
 
@@ -108,10 +110,12 @@ def shlb_files(paths: list[Path]) -> tuple[list[Path], list[Diagnostic]]:
     return unique, problems
 
 
-def load_library(paths: list[Path], cache: ParseCache | None = None) -> Library:
+def load_library(paths: list[Path], cache: ParseCache | None = None,
+                 rules: LanguageRules = NO_TARGET) -> Library:
     """Load shaders from files and folders; shader names must be unique across them.
 
-    With a cache, a file whose content was checked before is not parsed again.
+    With a cache, a file whose content was checked before (under the same rules) is not
+    parsed again. A target's `rules` (`Target.language_rules`) reserve its templates' names.
     """
     found, diagnostics = shlb_files(paths)
     library = Library(diagnostics=diagnostics, files=[str(f) for f in found])
@@ -121,7 +125,7 @@ def load_library(paths: list[Path], cache: ParseCache | None = None) -> Library:
         if isinstance(source, Diagnostic):
             library.diagnostics.append(source)
             continue
-        result = cache.check_file(source) if cache else check_file(source)
+        result = cache.check_file(source, rules) if cache else check_file(source, rules)
         library.diagnostics += result.diagnostics
         duplicates = set()
         for name, offset in result.declared:

@@ -1,10 +1,16 @@
-"""The Shader model: what a parsed, checked .shlb shader is, independent of any GPU."""
+"""The Shader model: what a parsed, checked .shlb shader is, independent of any GPU.
+
+Every class is frozen, with tuples for its sequences: a Shader is a cache key (pipelines,
+parse cache) and is shared between Materials, so nothing may change it after the check.
+"""
 
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
+from types import MappingProxyType
 
 from wgshlb.diagnostics import SourceFile
 from wgshlb.language.types import PropertyType
@@ -113,7 +119,7 @@ class Range:
     implicit: bool = False  # the 0..1 a color gets when its range is omitted
 
 
-@dataclass
+@dataclass(frozen=True)
 class Property:
     name: str
     type: PropertyType
@@ -121,6 +127,7 @@ class Property:
     default_exprs: tuple[Expr, ...] | None  # None when the default was omitted
     range: Range | None
     offset: int  # of the declaration in the source
+    name_offset: int  # of its name, where a problem with the name is reported
 
 
 @dataclass(frozen=True)
@@ -132,7 +139,7 @@ class Parameter:
     array_length: int = 0
 
 
-@dataclass
+@dataclass(frozen=True)
 class Function:
     """A GLSL function of a Method block, kept verbatim with its position."""
 
@@ -153,16 +160,25 @@ class Function:
         return _CALL.finditer(source.text, self.body_offset, self.end)
 
 
-@dataclass
+@dataclass(frozen=True)
 class Shader:
     name: str
-    source: SourceFile
+    # Compared but not hashed (a SourceFile is mutable, so unhashable): the hash stands on
+    # the model, which equal shaders share anyway.
+    source: SourceFile = field(hash=False)
     offset: int  # of the `Shader` keyword
-    properties: list[Property] = field(default_factory=list)
-    functions: list[Function] = field(default_factory=list)
-    # The checker's dependency graph: for each property, the properties its default and
-    # range name. Its keys are in dependency order: each after everything it names.
-    dependencies: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    name_offset: int  # of the shader's name
+    properties: tuple[Property, ...] = ()
+    functions: tuple[Function, ...] = ()
+    # The checker's dependency graph as (property, the properties its default and range
+    # name) pairs, in dependency order: each after everything it names.
+    dependency_graph: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    @cached_property
+    def dependencies(self) -> Mapping[str, tuple[str, ...]]:
+        """The dependency graph as a read-only mapping; iterating it gives the property
+        names in dependency order."""
+        return MappingProxyType(dict(self.dependency_graph))
 
     def property(self, name: str) -> Property:
         for prop in self.properties:

@@ -17,9 +17,9 @@ from wgshlb.language.model import (
 )
 from wgshlb.language.parser import PropertyDecl, ShaderDecl
 from wgshlb.language.reserved import reserved_reason
+from wgshlb.language.rules import NO_TARGET, LanguageRules
 from wgshlb.language.types import TYPES, PropertyType, ValueType
 from wgshlb.language.values import ValueRuleError, coerce, float_number
-from wgshlb.layout.block import layout_block
 
 # Types a method signature may use besides the property types.
 _SIGNATURE_TYPES = frozenset(
@@ -30,8 +30,9 @@ _SIGNATURE_TYPES = frozenset(
     | set(TYPES)
 )
 _PARAMETER_QUALIFIERS = frozenset({"in", "out", "inout", "const"})
-MAX_ARRAY_LENGTH = 4096  # a std140 array element takes 16 bytes at least ...
-MAX_BLOCK_SIZE = 65536  # ... and WebGPU's maxUniformBufferBindingSize is 64 KiB
+# A std140 array element takes 16 bytes at least, and no target takes a block over 64 KiB.
+# The block's size itself is the target's limit, checked by the target (glsl/targets.py).
+MAX_ARRAY_LENGTH = 4096
 
 
 def _default_value(value_type: ValueType) -> tuple[float, ...]:
@@ -59,9 +60,10 @@ class _AlreadyReported(EvaluationError):
 
 
 class _ShaderChecker:
-    def __init__(self, source: SourceFile, decl: ShaderDecl) -> None:
+    def __init__(self, source: SourceFile, decl: ShaderDecl, rules: LanguageRules) -> None:
         self.source = source
         self.decl = decl
+        self.rules = rules
         self.diagnostics: list[Diagnostic] = []
         self.types: dict[str, PropertyType] = {}
         self.decls: dict[str, PropertyDecl] = {}
@@ -121,7 +123,7 @@ class _ShaderChecker:
     # --- properties ---
 
     def declare(self, decl: PropertyDecl) -> None:
-        reason = reserved_reason(decl.name)
+        reason = reserved_reason(decl.name, self.rules)
         if reason:
             self.error(decl.name_offset, f"property name {reason}")
         if decl.name in self.decls:
@@ -273,6 +275,7 @@ class _ShaderChecker:
             default_exprs=tuple(decl.initializer) if decl.initializer is not None else None,
             range=prop_range,
             offset=decl.type_offset,
+            name_offset=decl.name_offset,
         )
 
     # --- functions ---
@@ -282,7 +285,7 @@ class _ShaderChecker:
             self.error(offset, f"unknown {what} type '{name}'")
 
     def check_function(self, function: Function, seen: dict[str, Function]) -> None:
-        reason = reserved_reason(function.name)
+        reason = reserved_reason(function.name, self.rules)
         if reason:
             self.error(function.name_offset, f"function name {reason}")
         if function.name in seen:
@@ -334,13 +337,7 @@ class _ShaderChecker:
         for name in order:  # so no default is evaluated by recursion
             if name in self.types:
                 self.evaluate_default(name)
-        properties = [p for p in (self.build_property(d) for d in self.decl.properties) if p]
-        if not self.diagnostics:
-            size = layout_block(properties).size
-            if size > MAX_BLOCK_SIZE:
-                self.error(self.decl.name_offset,
-                           f"the material block of '{self.decl.name}' needs {size} bytes; "
-                           f"WebGPU guarantees {MAX_BLOCK_SIZE} for a uniform buffer")
+        properties = tuple(p for p in (self.build_property(d) for d in self.decl.properties) if p)
         seen: dict[str, Function] = {}
         for function in self.decl.functions:
             self.check_function(function, seen)
@@ -348,13 +345,16 @@ class _ShaderChecker:
         if self.diagnostics:
             return None
         return Shader(
-            self.decl.name, self.source, self.decl.offset, properties, list(self.decl.functions),
-            {name: self.graph[name] for name in order},
+            self.decl.name, self.source, self.decl.offset, self.decl.name_offset, properties,
+            tuple(self.decl.functions), tuple((name, self.graph[name]) for name in order),
         )
 
 
-def check_shader(source: SourceFile, decl: ShaderDecl) -> tuple[Shader | None, list[Diagnostic]]:
-    checker = _ShaderChecker(source, decl)
+def check_shader(source: SourceFile, decl: ShaderDecl, rules: LanguageRules = NO_TARGET,
+                 ) -> tuple[Shader | None, list[Diagnostic]]:
+    """The checked Shader of one declaration (None if it has errors) and every error.
+    `rules` names what the target's templates declare (see language/rules.py)."""
+    checker = _ShaderChecker(source, decl, rules)
     shader = checker.run()
     # One report per position: a failed property is named by each expression using it.
     unique = list({(d.line, d.col, d.message): d for d in checker.diagnostics}.values())

@@ -1,4 +1,5 @@
-"""The property types a .shlb file may declare, and how each is stored for the GPU."""
+"""The property types a .shlb file may declare. How a target stores each in a uniform
+block is its storage policy's business (layout/storage.py)."""
 
 from __future__ import annotations
 
@@ -27,16 +28,6 @@ class ValueType:
         """The type the method code sees (`color` is a vec4)."""
         return "vec4" if self.name == "color" else self.name
 
-    @property
-    def stored_scalar(self) -> str:
-        """Scalar kind in the uniform buffer: naga refuses bool there, so it is a uint."""
-        return "uint" if self.scalar == "bool" else self.scalar
-
-    @property
-    def needs_conversion(self) -> bool:
-        """Types naga refuses in uniform blocks; stored as other types and rebuilt in GLSL."""
-        return self.scalar == "bool" or (self.is_matrix and self.rows == 2)
-
 
 def _vector_name(scalar: str, n: int) -> str:
     prefix = {"float": "", "int": "i", "uint": "u"}[scalar]
@@ -58,15 +49,6 @@ def _build_types() -> dict[str, ValueType]:
 
 
 TYPES: dict[str, ValueType] = _build_types()
-
-
-def stored_glsl(value_type: ValueType) -> str:
-    """The GLSL type of one element as declared in the uniform block."""
-    if value_type.scalar == "bool":
-        return "uint"
-    if value_type.is_matrix and value_type.rows == 2:
-        return "vec4"  # one column per vec4; the block holds `vec4 m[columns]`
-    return value_type.glsl
 
 
 @dataclass(frozen=True)

@@ -1,21 +1,25 @@
-"""Uniform block layouts computed in Python: std140 (what naga and glslang use for the
+"""Uniform block layouts computed in Python: std140 (what every target declares for the
 material block), std430 and scalar for comparison, and the numpy buffer they describe.
 
-Rules: OpenGL 4.6 section 7.6.2.2 (std140, std430), GL_EXT_scalar_block_layout.
+Rules: OpenGL 4.6 section 7.6.2.2 (std140, std430), GL_EXT_scalar_block_layout. The
+declared types of a std140 block follow the target's storage policy (storage.py).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from wgshlb.language.model import Property
-from wgshlb.language.types import PropertyType, ValueType, stored_glsl
+from wgshlb.language.types import PropertyType, ValueType
+from wgshlb.layout.storage import NAGA_STORAGE, StoragePolicy
 
 RULES = ("std140", "std430", "scalar")
 _SCALAR_SIZE = 4
-_NUMPY_SCALAR = {"float": "<f4", "int": "<i4", "uint": "<u4"}
+# A bool is one 4-byte word, 0 or 1, in every target's block.
+_NUMPY_SCALAR = {"float": "<f4", "int": "<i4", "uint": "<u4", "bool": "<u4"}
 
 
 def _round_up(value: int, multiple: int) -> int:
@@ -31,8 +35,14 @@ class MemberLayout:
     align: int
     array_stride: int  # 0 when not an array
     matrix_stride: int  # 0 when not a matrix
-    glsl_type: str  # as declared in the block: std140 stores bool and mat2 as naga needs
+    glsl_type: str  # as declared in the block (std140: by the storage policy)
     prop: Property | None = None  # the .shlb declaration it lays out
+
+    @property
+    def converted(self) -> bool:
+        """Declared as another type than the method code reads (bool as uint, mat2 as vec4
+        columns): the generated code rebuilds it."""
+        return self.glsl_type != self.type.glsl
 
 
 @dataclass(frozen=True)
@@ -84,34 +94,33 @@ def _array_stride(element: ValueType, rules: str) -> int:
     return _round_up(size, align)
 
 
-def layout_member(name: str, prop_type: PropertyType, offset: int, rules: str) -> MemberLayout:
-    """Place one member at the first offset >= `offset` its alignment allows."""
+def layout_member(name: str, prop_type: PropertyType, offset: int, rules: str,
+                  storage: StoragePolicy = NAGA_STORAGE) -> MemberLayout:
+    """Place one member at the first offset >= `offset` its alignment allows. Under
+    std140 it is declared as `storage` says; std430 and scalar, which no target's uniform
+    block uses, declare the type as written."""
     size, align, matrix_stride = _element_layout(prop_type.element, rules)
     array_stride = 0
     if prop_type.array_length:
         array_stride = _array_stride(prop_type.element, rules)
         size = array_stride * prop_type.array_length
         align = _round_up(align, 16) if rules == "std140" else align
-    element = prop_type.element
-    suffix = f"[{prop_type.array_length}]" if prop_type.array_length else ""
-    glsl_type = prop_type.glsl
-    if rules == "std140" and element.is_matrix and element.rows == 2:
-        glsl_type = f"vec4[{element.columns * max(prop_type.array_length, 1)}]"
-    elif rules == "std140":
-        glsl_type = stored_glsl(element) + suffix
+    glsl_type = storage.block_type(prop_type) if rules == "std140" else prop_type.glsl
     return MemberLayout(
         name, prop_type, _round_up(offset, align), size, align, array_stride, matrix_stride,
         glsl_type,
     )
 
 
-def layout_block(properties: list[Property], rules: str = "std140") -> BlockLayout:
+def layout_block(properties: Sequence[Property], rules: str = "std140",
+                 storage: StoragePolicy = NAGA_STORAGE) -> BlockLayout:
+    """The block of `properties` in order under `rules`; a target passes its policy."""
     if rules not in RULES:
         raise ValueError(f"unknown layout rules '{rules}'; choose one of {', '.join(RULES)}")
     members: list[MemberLayout] = []
     offset = 0
     for prop in properties:
-        member = layout_member(prop.name, prop.type, offset, rules)
+        member = layout_member(prop.name, prop.type, offset, rules, storage)
         member = MemberLayout(**{**member.__dict__, "prop": prop})
         members.append(member)
         offset = member.offset + member.size
@@ -126,7 +135,7 @@ def member_dtype(member: MemberLayout) -> np.dtype | tuple:
     so `buf["weights"] = [1, 2, 3, 4]` and `buf["m"]["value"][column]` still work.
     """
     element = member.type.element
-    scalar = _NUMPY_SCALAR[element.stored_scalar]
+    scalar = _NUMPY_SCALAR[element.scalar]
     if element.is_matrix:
         column_size = _SCALAR_SIZE * element.rows
         column: np.dtype | tuple = (scalar, (element.rows,))
@@ -165,7 +174,7 @@ def member_view(buffer: np.ndarray, member: MemberLayout) -> np.ndarray:
         shape.append(element.rows)
         strides.append(_SCALAR_SIZE)
     return np.ndarray(
-        tuple(shape), np.dtype(_NUMPY_SCALAR[element.stored_scalar]), raw.data,
+        tuple(shape), np.dtype(_NUMPY_SCALAR[element.scalar]), raw.data,
         member.offset, tuple(strides),
     )
 

@@ -7,7 +7,8 @@ import math
 
 import numpy as np
 
-from wgshlb.scene.model import FALLOFFS, LIGHT_TYPES, MAX_LIGHTS, Camera, Light, Scene
+from wgshlb.glsl.bindings import MAX_LIGHTS
+from wgshlb.scene.model import FALLOFFS, LIGHT_TYPES, Camera, Light, Scene
 
 # std140 offsets of frame_blocks.glsl; tests/test_frame_data.py checks them with glslang.
 CAMERA_DTYPE = np.dtype({

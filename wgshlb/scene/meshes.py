@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from wgshlb import files
+from wgshlb.glsl.bindings import VERTEX_DTYPE
 
 __all__ = [
     "BUILTIN_MESHES",
@@ -32,8 +33,7 @@ __all__ = [
 BUILTIN_MESHES: tuple[str, ...] = ("sphere", "box", "plane", "cylinder", "cone", "torus")
 DEFAULT_TESSELLATION: dict[str, int] = {"sphere": 4, "cylinder": 32, "cone": 32, "torus": 32}
 
-#: Interleaved vertex layout returned by :meth:`MeshData.vertices` (40 bytes a vertex).
-VERTEX_DTYPE = np.dtype([("position", "<f4", 3), ("normal", "<f4", 3), ("color", "<f4", 4)])
+#: Interleaved vertex layout returned by :meth:`MeshData.vertices`: the binding contract's.
 
 SPHERE_MAX_LEVEL = 8
 MIN_SEGMENTS = 3

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from wgshlb.glsl.bindings import MAX_LIGHTS  # noqa: F401 (re-exported: how many are sent)
+
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
 
 PROJECTIONS = ("perspective", "parallel")
 LIGHT_TYPES = ("directional", "point", "spot")  # their index is the GLSL `type`
 FALLOFFS = ("constant", "linear", "quadratic")  # their index is the GLSL `falloff`
-MAX_LIGHTS = 8
 
 
 @dataclass

@@ -1,6 +1,6 @@
-// Frame data (group 0), uploaded once per frame and shared by every material.
+// Frame data (the frame group), uploaded once per frame and shared by every material.
 // Lighting happens in view space, as in Ds: the camera sits at the origin looking down -Z.
-layout(set = 0, binding = 0) uniform Camera {
+$camera_layout uniform Camera {
     mat4 viewMatrix;        // world -> view
     mat4 projectionMatrix;  // view -> clip, reversed Z
     vec3 viewDir;           // (0, 0, -1): the parallel projection's view vector
@@ -17,8 +17,8 @@ struct Light {
     float angle;      // spot cone aperture in degrees
 };
 
-layout(set = 0, binding = 1) uniform Lights {
+$lights_layout uniform Lights {
     vec4 ambient;
     int count;        // lights that are on; only those are sent
-    Light props[8];
+    Light props[$max_lights];
 } lights;

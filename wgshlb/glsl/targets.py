@@ -1,0 +1,174 @@
+"""GLSL targets: everything that depends on where the generated GLSL runs.
+
+A target provides
+- the dialect: how resources are declared (Vulkan descriptor sets, or OpenGL's flattened
+  binding points) and how the vertex stage finds its actor (the instance index);
+- the template values: the templates in wgshlb/shaders/ are shared, and every `$name` in
+  them (layout qualifiers, the light count, the vertex inputs, the varyings) is filled
+  from the binding contract (bindings.py) in the target's dialect;
+- the language rules: the names its templates declare in the user's scope, which the
+  checker reserves (`load_library(..., rules=target.language_rules)`);
+- the stored-type policy of its uniform blocks (layout/storage.py), so its layouts
+  (`target.layout(properties)`);
+- its limits (the largest material block), checked by `target.check(shader)`, which the
+  assembly (glsl/assemble.py) runs too.
+
+Every uniform block of every target says std140: relying on the default layout is what
+breaks on GL, where Mesa's default `shared` layout is std430.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from types import MappingProxyType
+
+from wgshlb.diagnostics import Diagnostic, at
+from wgshlb.glsl import bindings
+from wgshlb.glsl.scope import declared_names
+from wgshlb.glsl.templates import FRAGMENT_TEMPLATE, MATERIAL_TEMPLATE, VERTEX_TEMPLATE, expand
+from wgshlb.language.model import Property, Shader
+from wgshlb.language.reserved import reserved_reason
+from wgshlb.language.rules import LanguageRules
+from wgshlb.layout.block import BlockLayout, layout_block
+from wgshlb.layout.storage import GLSL_STORAGE, NAGA_STORAGE, StoragePolicy
+
+BLOCK_RULES = "std140"  # of every uniform block in every target
+
+
+@dataclass(frozen=True)
+class Dialect:
+    """How a dialect of GLSL 450 declares resources and reads the instance index."""
+
+    name: str
+    descriptor_sets: bool  # `set = N` in layout qualifiers (Vulkan); else bindings flatten
+    instance_index: str  # the actor's index in the vertex stage
+    instance_declarations: str  # what `instance_index` needs declared
+    glslang_options: tuple[str, ...]  # glslangValidator's options for these semantics
+
+    def resource_layout(self, block: str) -> str:
+        """The layout qualifier of one buffer of the binding contract."""
+        resource = bindings.resource(block)
+        packing = "std140" if resource.kind == "uniform" else "std430"
+        if self.descriptor_sets:
+            return f"layout({packing}, set = {resource.group}, binding = {resource.binding})"
+        return f"layout({packing}, binding = {bindings.flattened_binding(block)})"
+
+
+VULKAN_GLSL = Dialect(
+    name="Vulkan GLSL 4.50 (GL_KHR_vulkan_glsl)",
+    descriptor_sets=True,
+    instance_index="gl_InstanceIndex",
+    instance_declarations="// gl_InstanceIndex counts from the draw's first instance.",
+    glslang_options=("-V",),
+)
+OPENGL_GLSL = Dialect(
+    name="GLSL 4.50 core for OpenGL 4.5",
+    descriptor_sets=False,
+    instance_index="gl_InstanceID + wgshlb_baseInstance",
+    instance_declarations=(
+        "// gl_InstanceID counts from 0 in every draw: the renderer sets the first instance.\n"
+        f"layout(location = {bindings.BASE_INSTANCE_LOCATION}) uniform int wgshlb_baseInstance;"
+    ),
+    glslang_options=(),
+)
+
+
+def _declarations(attributes: Sequence[bindings.Attribute], qualifier: str) -> str:
+    return "\n".join(f"layout(location = {a.location}) {qualifier} {a.glsl_type} {a.name};"
+                     for a in attributes)
+
+
+@dataclass(frozen=True)
+class Target:
+    name: str  # as the command line names it
+    description: str
+    dialect: Dialect
+    storage: StoragePolicy
+    max_block_size: int  # bytes of the material block every implementation takes
+    block_limit: str  # who guarantees max_block_size, for the message
+
+    @cached_property
+    def template_values(self) -> Mapping[str, str]:
+        """Every `$name` of the templates, from the binding contract."""
+        layout = self.dialect.resource_layout
+        return MappingProxyType({
+            "camera_layout": layout("Camera"),
+            "lights_layout": layout("Lights"),
+            "material_layout": layout("MaterialBlock"),
+            "actors_layout": layout("Actors"),
+            "max_lights": str(bindings.MAX_LIGHTS),
+            "vertex_inputs": _declarations(bindings.VERTEX_ATTRIBUTES, "in"),
+            "varyings_out": _declarations(bindings.VARYINGS, "out"),
+            "varyings_in": _declarations(bindings.VARYINGS, "in"),
+            "fragment_output_location": str(bindings.FRAGMENT_OUTPUT_LOCATION),
+            "instance_index": self.dialect.instance_index,
+            "instance_declarations": self.dialect.instance_declarations,
+        })
+
+    def expand(self, template: str) -> str:
+        """A template of this target, includes pasted and values filled, inserts left out."""
+        return expand(template, self.template_values)
+
+    def vertex_source(self) -> str:
+        """The vertex stage every material shares."""
+        return self.expand(VERTEX_TEMPLATE)
+
+    @cached_property
+    def scope_text(self) -> str:
+        """The template code that shares the fragment stage's global scope with the
+        user's methods."""
+        return self.expand(FRAGMENT_TEMPLATE) + self.expand(MATERIAL_TEMPLATE)
+
+    @cached_property
+    def language_rules(self) -> LanguageRules:
+        """What the checker reserves for this target: its templates' global names."""
+        return LanguageRules(declared_names(self.scope_text) - {"MainShader"})
+
+    def layout(self, properties: Sequence[Property]) -> BlockLayout:
+        """The material block as this target declares it."""
+        return layout_block(properties, BLOCK_RULES, self.storage)
+
+    def check(self, shader: Shader) -> list[Diagnostic]:
+        """What this target refuses in a checked shader, each at its line: a name its
+        templates declare (when the shader was checked under other rules) and a material
+        block over its limit."""
+        source, rules = shader.source, self.language_rules
+        problems = []
+        for prop in shader.properties:
+            reason = reserved_reason(prop.name, rules)
+            if reason:
+                problems.append(at(source, prop.name_offset, f"property name {reason}"))
+        for function in shader.functions:
+            reason = reserved_reason(function.name, rules)
+            if reason:
+                problems.append(at(source, function.name_offset, f"function name {reason}"))
+        size = self.layout(shader.properties).size
+        if size > self.max_block_size:
+            problems.append(at(source, shader.name_offset, (
+                f"the material block of '{shader.name}' needs {size} bytes; "
+                f"{self.block_limit} {self.max_block_size} for a uniform buffer "
+                f"(target {self.name})")))
+        return sorted(problems, key=lambda d: (d.line, d.col))
+
+
+VULKAN = Target(
+    name="vulkan",
+    description="wgpu through naga to SPIR-V (Vulkan, lavapipe): what wgshlb renders with",
+    dialect=VULKAN_GLSL,
+    storage=NAGA_STORAGE,
+    max_block_size=65536,  # WebGPU's maxUniformBufferBindingSize default
+    block_limit="WebGPU guarantees",
+)
+GL = Target(
+    name="gl",
+    description="GLSL 4.50 core for an OpenGL 4.5 context",
+    dialect=OPENGL_GLSL,
+    storage=GLSL_STORAGE,
+    max_block_size=16384,  # OpenGL 4.5's minimum GL_MAX_UNIFORM_BLOCK_SIZE
+    block_limit="OpenGL 4.5 guarantees",
+)
+
+TARGETS: Mapping[str, Target] = MappingProxyType({t.name: t for t in (VULKAN, GL)})
+DEFAULT_TARGET = VULKAN
