@@ -14,17 +14,31 @@ rule of `wgshlb.language.values`.
 - `m.set_shader(other)` keeps the values of properties with the same name and type that
   fit the new ranges; the others take the new shader's defaults, clamped into range
   where a kept bound asks for it. It returns the names of the values not kept.
+  `m.switch_shader(other)` does the same and says what happened to every value.
+- Parking: a value whose property the new shader lacks (by name and type: a property that
+  disappeared, or changed its type) is parked under (name, PropertyType). When a later
+  shader has a property of that name and type, and the shader left has none, the parked
+  value comes back, if it fits the new range; if it does not, the default is used and the
+  value stays parked. So a property that disappears for one reload, or a float turned
+  into an int and back, keeps the user's value (the loss users report against Godot:
+  godotengine/godot#87835, #64057, #55240, #11429). Parked values are not part of the
+  block and are not saved in scene files.
+- `m.snapshot()` / `m.restore(state)` capture and put back everything above (shader,
+  bytes, parked values) exactly; restoring counts as a change (`version` grows), so a
+  renderer uploads the restored bytes.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
 from wgshlb.language.expressions import Value, evaluate
 from wgshlb.language.model import Bound, Property, Reference, Shader
+from wgshlb.language.types import PropertyType
 from wgshlb.language.values import ValueRuleError, coerce
 from wgshlb.layout.block import BlockLayout, fill_defaults, layout_block, member_view
 
@@ -50,12 +64,44 @@ def _message(error: Exception) -> str:
     return error.args[0] if isinstance(error, KeyError) else str(error)
 
 
+ParkKey = tuple[str, PropertyType]
+
+
+@dataclass(frozen=True)
+class ShaderSwitch:
+    """What `switch_shader` did with each value. Names are in the new shader's
+    declaration order (dropped and unfit: in dependency order)."""
+
+    kept: tuple[str, ...]  # same name and type in the shader left, and still in range
+    restored: tuple[str, ...]  # taken back from the parked values
+    dropped: tuple[str, ...]  # same name and type but outside the new range: the default
+    unfit: tuple[str, ...]  # parked values outside the new range: still parked, the default
+    parked: tuple[tuple[str, str], ...]  # (name, type) of the values this switch parked
+
+
+@dataclass(frozen=True, eq=False)
+class MaterialState:
+    """Everything a Material holds, captured by `Material.snapshot`. Equal states have the
+    same Shader object, the same bytes and the same parked values."""
+
+    shader: Shader
+    data: bytes  # the whole numpy record, padding included
+    parked: frozenset[tuple[str, PropertyType, str, tuple[int, ...], bytes]]
+
+    def __eq__(self, other: object) -> bool:
+        return (isinstance(other, MaterialState) and self.shader is other.shader
+                and self.data == other.data and self.parked == other.parked)
+
+    __hash__ = None  # type: ignore[assignment]  # equal states need not be one object
+
+
 class Material:
     """Values of a shader's properties; `version` grows with every change, so a renderer
     uploads the buffer only when it differs from what the GPU has."""
 
     def __init__(self, shader: Shader) -> None:
         self.version = 0
+        self._parked: dict[ParkKey, np.ndarray] = {}
         self._use(shader)
         fill_defaults(self.buffer, self.layout)
 
@@ -185,7 +231,7 @@ class Material:
         for name, array in arrays.items():
             self._view(name, buffer)[...] = array
         for prop in self.shader.properties:
-            problem = self._range_problem(prop, buffer, set(arrays))
+            problem = self._range_problem(prop, buffer, arrays)
             if problem is not None and problem.name not in errors:
                 errors[problem.name] = problem
         if errors:
@@ -194,14 +240,18 @@ class Material:
         self.version += 1
 
     def _range_problem(self, prop: Property, buffer: np.ndarray,
-                       written: set[str]) -> MaterialValueError | None:
+                       written: Mapping[str, np.ndarray]) -> MaterialValueError | None:
         """Why `prop` is outside its range in `buffer`, blamed on the written value that
-        put it there: its own, or else a bound's."""
+        put it there: its own, or else a bound's. A written value is compared as given,
+        before float32 rounding, as `set` compares it (-1e-139 is below 0, though it is
+        stored as -0.0); bounds follow the stored values of what they name."""
         prop_range = self.current_range(prop.name, buffer)
         if prop_range is None:
             return None
         low, high = prop_range
-        view = self._view(prop.name, buffer)
+        view = written.get(prop.name)
+        if view is None:
+            view = self._view(prop.name, buffer)
         if self._fit(prop, low, high) is not None and not (
                 (view < low).any() or (view > high).any()):
             return None
@@ -216,19 +266,70 @@ class Material:
     def set_shader(self, shader: Shader) -> list[str]:
         """Switch shaders, keeping the values of properties with the same name and type
         that fit; returns the names of those whose values were not kept."""
-        kept = {p.name: (p.type, self._view(p.name).copy()) for p in self.shader.properties}
+        return list(self.switch_shader(shader).dropped)
+
+    def switch_shader(self, shader: Shader) -> ShaderSwitch:
+        """Switch shaders as `set_shader` does, parking the values the new shader has no
+        property for and taking back parked values it has one for; says what it did."""
+        old = {p.name: (p.type, self._view(p.name).copy()) for p in self.shader.properties}
+        wanted = {(p.name, p.type) for p in shader.properties}
+        parked = dict(self._parked)
+        newly_parked: list[tuple[str, str]] = []
+        for name, (prop_type, value) in old.items():
+            if (name, prop_type) not in wanted:
+                parked[(name, prop_type)] = value
+                newly_parked.append((name, prop_type.shlb))
         self._use(shader)
         fill_defaults(self.buffer, self.layout)
-        carried = [p.name for p in shader.properties
-                   if p.name in kept and kept[p.name][0] == p.type]
-        for name in carried:
-            self._view(name)[...] = kept[name][1]
-        dropped = self._settle_switch(set(carried))
-        if dropped is None:  # kept bounds contradict each other: all start from defaults
+        # In declaration order. The order of these writes does not matter: each is a
+        # stored value, and _settle_switch then checks them in dependency order, so a
+        # dependent's range is judged by its bound's kept value.
+        carried: list[str] = []
+        restored: list[str] = []
+        for prop in shader.properties:
+            if prop.name in old and old[prop.name][0] == prop.type:
+                carried.append(prop.name)
+                self._view(prop.name)[...] = old[prop.name][1]
+            elif (prop.name, prop.type) in parked:
+                restored.append(prop.name)
+                self._view(prop.name)[...] = parked[(prop.name, prop.type)]
+        reset = self._settle_switch(set(carried) | set(restored))
+        if reset is None:  # kept bounds contradict each other: all start from defaults
             fill_defaults(self.buffer, self.layout)
-            dropped = carried
+            reset = carried + restored
+        dropped = tuple(n for n in reset if n in carried)
+        unfit = tuple(n for n in reset if n in restored)
+        for name in restored:
+            if name not in unfit:
+                del parked[(name, shader.property(name).type)]
+        self._parked = parked
         self.version += 1
-        return dropped
+        return ShaderSwitch(tuple(n for n in carried if n not in dropped),
+                            tuple(n for n in restored if n not in unfit), dropped, unfit,
+                            tuple(newly_parked))
+
+    @property
+    def parked(self) -> dict[ParkKey, np.ndarray]:
+        """Copies of the parked values by (name, type), shaped as the type's values."""
+        return {key: value.copy() for key, value in self._parked.items()}
+
+    def snapshot(self) -> MaterialState:
+        """Everything this Material holds, for `restore`."""
+        return MaterialState(self.shader, self.buffer.tobytes(), frozenset(
+            (name, prop_type, value.dtype.str, value.shape, value.tobytes())
+            for (name, prop_type), value in self._parked.items()))
+
+    def restore(self, state: MaterialState) -> None:
+        """Put back exactly what `snapshot` captured (this Material stays the same object,
+        so what keys GPU objects by it needs no change); `version` grows."""
+        if state.shader is not self.shader:
+            self._use(state.shader)
+        # Byte for byte: numpy copies a record with padding field by field, leaving the
+        # padding bytes uninitialised, and then tobytes() would differ.
+        self.buffer.reshape(-1).view(np.uint8)[:] = np.frombuffer(state.data, np.uint8)
+        self._parked = {(name, prop_type): np.frombuffer(data, dtype).reshape(shape).copy()
+                        for name, prop_type, dtype, shape, data in state.parked}
+        self.version += 1
 
     def _settle_switch(self, carried: set[str]) -> list[str] | None:
         """Bounds first: a carried value outside its range takes the default, a default

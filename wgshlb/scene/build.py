@@ -1,5 +1,6 @@
 """From a loaded scene file to what the renderer draws: Materials bound to shaders of the
-library, meshes, and actors; every error at its scene-file key."""
+library, meshes, and actors; every error at its scene-file key. `load_mesh` and
+`render_actor` also build the one actor a Session adds."""
 
 from __future__ import annotations
 
@@ -7,11 +8,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from wgshlb import files
+from wgshlb.glsl.targets import DEFAULT_TARGET
 from wgshlb.language.cache import ParseCache
 from wgshlb.language.library import Library, load_library
 from wgshlb.material import Material, MaterialValuesError
 from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError, builtin_mesh, load_obj
+from wgshlb.scene.model import Actor
 from wgshlb.scene.scene_file import SceneFile
+
+# Scenes are drawn through the default (vulkan) target: its template names are reserved.
+SCENE_RULES = DEFAULT_TARGET.language_rules
 
 
 @dataclass
@@ -46,7 +52,7 @@ def scene_library(file: SceneFile, cache: ParseCache | None = None,
             paths += files.shader_files(file.folder / entry, root, shown=entry)
         except files.PathRefused as error:
             file.error(("shaders",), f"shaders: {error}")
-    library = load_library(paths, cache)
+    library = load_library(paths, cache, SCENE_RULES)
     for diagnostic in library.diagnostics:
         file.diagnostics.append(diagnostic)
     return library
@@ -73,30 +79,41 @@ def build_materials(file: SceneFile, library: Library) -> dict[str, Material]:
     return materials
 
 
-def _mesh(file: SceneFile, kind: str, tessellation: int | None, index: int,
-          cache: dict[str, MeshData], root: Path | None = None) -> tuple[str, MeshData] | None:
-    """The actor's mesh and the key under which actors share it."""
+def load_mesh(folder: Path, kind: str, tessellation: int | None,
+              cache: dict[str, MeshData], root: Path | None = None) -> tuple[str, MeshData]:
+    """An actor's mesh and the key under which actors share it: a built-in mesh, or an
+    .obj file relative to `folder` (inside `root` when one is given). Meshes already in
+    `cache` are not built again; raises MeshError saying why there is none."""
     if kind in BUILTIN_MESHES:
         key = f"{kind}:{tessellation}"
     elif files.has_suffix(kind, files.OBJ_SUFFIX):
         try:
-            key = str(files.mesh_file(file.folder / kind, root, shown=kind))
+            key = str(files.mesh_file(folder / kind, root, shown=kind))
         except files.PathRefused as error:
-            file.error(("actors", index, "mesh"), f"actors[{index}].mesh: {error}")
-            return None
+            raise MeshError(str(error)) from None
     else:
-        file.error(("actors", index, "mesh"),
-                   f"actors[{index}].mesh: unknown mesh '{kind}' (built-in: "
-                   f"{', '.join(BUILTIN_MESHES)}; or a path to an .obj file)")
-        return None
+        raise MeshError(f"unknown mesh '{kind}' (built-in: {', '.join(BUILTIN_MESHES)}; "
+                        f"or a path to an .obj file)")
     if key not in cache:
-        try:
-            cache[key] = (builtin_mesh(kind, tessellation) if kind in BUILTIN_MESHES
-                          else load_obj(Path(key)))
-        except MeshError as error:
-            file.error(("actors", index, "mesh"), f"actors[{index}].mesh: {error}")
-            return None
+        cache[key] = (builtin_mesh(kind, tessellation) if kind in BUILTIN_MESHES
+                      else load_obj(Path(key)))
     return key, cache[key]
+
+
+def _mesh(file: SceneFile, kind: str, tessellation: int | None, index: int,
+          cache: dict[str, MeshData], root: Path | None = None) -> tuple[str, MeshData] | None:
+    """The actor's mesh and its key, or None after an error at the actor's mesh key."""
+    try:
+        return load_mesh(file.folder, kind, tessellation, cache, root)
+    except MeshError as error:
+        file.error(("actors", index, "mesh"), f"actors[{index}].mesh: {error}")
+        return None
+
+
+def render_actor(actor: Actor, mesh_key: str, mesh: MeshData, material: Material) -> RenderActor:
+    """The RenderActor of a scene actor, with its mesh and its Material."""
+    return RenderActor(actor.name, mesh, mesh_key, material, actor.position, actor.rotation,
+                       actor.scale, actor.visible)
 
 
 def build_scene(file: SceneFile, cache: ParseCache | None = None,
@@ -112,7 +129,6 @@ def build_scene(file: SceneFile, cache: ParseCache | None = None,
         material = materials.get(actor.material)
         if mesh is None or material is None:
             continue
-        actors.append(RenderActor(actor.name, mesh[1], mesh[0], material, actor.position,
-                                  actor.rotation, actor.scale, actor.visible))
+        actors.append(render_actor(actor, mesh[0], mesh[1], material))
     file.raise_errors()
     return BuiltScene(file, library, materials, actors)

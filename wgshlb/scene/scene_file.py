@@ -1,4 +1,5 @@
-"""Scene files in TOML: loading with errors at file:line:col, and saving losslessly."""
+"""Scene files in TOML: loading with errors at file:line:col, saving losslessly, and
+property values in the form a scene file writes them."""
 
 from __future__ import annotations
 
@@ -8,12 +9,13 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomli_w
 
 from wgshlb import files
 from wgshlb.diagnostics import Diagnostic, DiagnosticError, SourceFile
 from wgshlb.language.types import TYPES, PropertyType
-from wgshlb.language.values import ValueRuleError, coerce, float_number
+from wgshlb.language.values import FLOAT32_MAX, ValueRuleError, coerce, float_number
 from wgshlb.scene.model import (
     FALLOFFS,
     LIGHT_TYPES,
@@ -335,4 +337,41 @@ def scene_to_toml(scene: Scene) -> str:
 
 
 def save_scene(scene: Scene, path: Path) -> None:
-    path.write_text(scene_to_toml(scene), encoding="utf-8")
+    """Write the scene as TOML, atomically (files.write_atomic): a failed write leaves the
+    previous file whole. Raises files.WriteError."""
+    files.write_atomic(path, scene_to_toml(scene).encode("utf-8"))
+
+
+TomlValue = float | int | bool | list
+
+
+def toml_value(prop_type: PropertyType, stored: np.ndarray,
+               within: tuple[float, float] | None = None) -> TomlValue:
+    """A stored property value in its natural scene-file form: a number, true/false for
+    bool, lists for vectors and arrays, a list of column lists for a matrix. A float is
+    the shortest decimal that gives back the same float32 (0.3, not 0.30000001192092896),
+    so loading it stores the same bytes. `within` is the property's current range: a
+    scene value is checked as given, before rounding, and the shortest decimal of a value
+    clamped to an inexact bound (`full / 3`) can lie just beyond it, so it is moved onto
+    the bound, which rounds to the same float32."""
+    scalar = prop_type.element.scalar
+
+    def leaf(value: float | int) -> float | int | bool:
+        if scalar == "float":
+            stored32 = np.float32(value)
+            number = float(str(stored32))  # numpy prints float32 shortest-unique
+            # Near float32's largest value the shortest decimal lies beyond it, where the
+            # value rule refuses it: the float32's exact value is written there instead.
+            if abs(number) > FLOAT32_MAX:
+                number = float(value)
+            if within is not None:
+                moved = min(max(number, within[0]), within[1])
+                if np.float32(moved) == stored32:
+                    number = moved
+            return number
+        return bool(value) if scalar == "bool" else int(value)
+
+    def walk(value: object) -> TomlValue:
+        return [walk(v) for v in value] if isinstance(value, list) else leaf(value)
+
+    return walk(np.asarray(stored).reshape(prop_type.shape).tolist())

@@ -1,0 +1,764 @@
+"""The Session: reloads that keep and park values, a broken file that keeps the last good
+version drawing, undo and redo back to every earlier state, and save -> load."""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import tempfile
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+from conftest import ROOT, require_adapter
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+from wgshlb.diagnostics import Diagnostic, at
+from wgshlb.language.library import Library
+from wgshlb.language.model import Shader
+from wgshlb.language.types import PropertyType
+from wgshlb.material import Material, MaterialValueError, MaterialValuesError
+from wgshlb.render.renderer import Renderer
+from wgshlb.scene.build import build_scene
+from wgshlb.scene.scene_file import load_scene
+from wgshlb.session import Session, SessionError
+
+SHADERS = ROOT / "assets/shaders"
+MAIN = "Method { color MainShader() { return material.c; } }"
+
+KINDS = """Shader Kinds
+{
+    Property
+    {
+        int steps {3} (-5, 5)
+        uint levels {2u}
+        bool flag {true}
+        vec3 offset {vec(0.5, -0.25, 1.0)} (-2, 2)
+        mat2 warp {1}
+        mat3 frame {1}
+        color tints[2] {rgb(1, 0, 0), rgb(0, 1, 0)}
+        float weights[3] {0.1, 0.2, 0.3} (0, 1)
+        float low {0.2} (0, high)
+        float high {0.6} (0, 1)
+        float third {0.1} (0, high / 3)
+    }
+    Method { color MainShader() { return vec4(1.0); } }
+}
+"""
+
+SCENE = """shaders = [{shaders}]
+size = [32, 32]
+background = [0.0, 0.0, 0.0, 1.0]
+ambient = [0.0, 0.0, 0.0, 1.0]
+
+[camera]
+position = [0.0, 0.0, 5.0]
+
+{materials}
+{actors}"""
+
+
+def write_scene(folder: Path, shaders: list[str], materials: str, actors: str) -> Path:
+    path = folder / "scene.toml"
+    path.write_text(SCENE.format(shaders=", ".join(f'"{s}"' for s in shaders),
+                                 materials=materials, actors=actors))
+    return path
+
+
+def one_shader_scene(folder: Path, shader: str, values: str = "") -> Path:
+    """A scene whose only shader file is `s.shlb`, with material `m` on shader S drawn
+    by one box."""
+    (folder / "s.shlb").write_text(shader)
+    return write_scene(folder, ["s.shlb"], f'[materials.m]\nshader = "S"\n{values}\n',
+                       '[[actors]]\nname = "box"\nmesh = "box"\nmaterial = "m"\n')
+
+
+def shader_text(properties: str, main: str = MAIN, name: str = "S") -> str:
+    return f"Shader {name}\n{{\n    Property\n    {{\n{properties}\n    }}\n    {main}\n}}\n"
+
+
+def value_of(session: Session, material: str, name: str) -> np.ndarray:
+    return session.materials[material][name]
+
+
+def parked(material: Material) -> dict[tuple[str, str], list]:
+    return {(n, t.shlb): v.tolist() for (n, t), v in material.parked.items()}
+
+
+# --- reload: values kept by name and type, parked, restored ---
+
+
+def test_reload_keeps_values_by_name_and_type_and_parks_the_others(tmp_path: Path) -> None:
+    first = shader_text("        color c {rgb(1, 0, 0)}\n        float keep {0.1} (0, 1)\n"
+                        "        float gone {2}\n        int n {3}")
+    session = Session.open(one_shader_scene(tmp_path, first))
+    material = session.materials["m"]
+    old_shader = material.shader
+    session.set_value("m", "keep", 0.7)
+    session.set_value("m", "gone", 5.5)
+    session.set_value("m", "n", 7)
+    session.set_value("m", "c", [0.25, 0.5, 0.75, 1.0])
+    kept_bytes = (value_of(session, "m", "keep").tobytes(), value_of(session, "m", "c").tobytes())
+
+    # gone disappears, n turns into a float, a new property comes first.
+    second = shader_text("        float extra {0.25}\n        float n {1.5}\n"
+                         "        color c {rgb(0, 1, 0)}\n        float keep {0.1} (0, 1)")
+    (tmp_path / "s.shlb").write_text(second)
+    result = session.reload(tmp_path / "s.shlb")
+    assert result.ok and result.updated == ["S"]
+    assert session.materials["m"] is material  # the same object: the renderer keys by it
+    assert material.shader is session.library.shaders["S"] is not old_shader
+    switch = result.moved["m"]
+    assert switch.kept == ("c", "keep")  # in the new declaration order
+    assert set(switch.parked) == {("gone", "float"), ("n", "int")}
+    assert (value_of(session, "m", "keep").tobytes(), value_of(session, "m", "c").tobytes()) \
+        == kept_bytes
+    assert value_of(session, "m", "extra").item() == 0.25
+    assert value_of(session, "m", "n").item() == 1.5  # a float n: the new default
+    assert parked(material) == {("gone", "float"): 5.5, ("n", "int"): 7}
+    # The saved values follow: no key the shader lacks, the kept values as they are.
+    assert session.scene.materials["m"].values == {"c": [0.25, 0.5, 0.75, 1.0], "keep": 0.7}
+
+    # Both come back exactly when they return with their old types; n as a float parks.
+    session.set_value("m", "n", 2.5)
+    (tmp_path / "s.shlb").write_text(first)
+    result = session.reload(tmp_path / "s.shlb")
+    assert result.ok and set(result.moved["m"].restored) == {"gone", "n"}
+    assert value_of(session, "m", "gone").item() == 5.5
+    assert value_of(session, "m", "n").item() == 7 and value_of(session, "m", "n").dtype.kind == "i"
+    assert parked(material) == {("n", "float"): 2.5, ("extra", "float"): 0.25}
+    assert value_of(session, "m", "keep").tobytes() == kept_bytes[0]
+
+    # And the float n comes back through the next type change.
+    (tmp_path / "s.shlb").write_text(second)
+    session.reload(tmp_path / "s.shlb")
+    assert value_of(session, "m", "n").item() == 2.5
+    assert parked(material) == {("gone", "float"): 5.5, ("n", "int"): 7}
+
+
+def test_a_parked_value_outside_the_new_range_stays_parked(tmp_path: Path) -> None:
+    with_gone = shader_text("        color c\n        float gone {0.5} (0, 10)")
+    session = Session.open(one_shader_scene(tmp_path, with_gone))
+    session.set_value("m", "gone", 8.0)
+    (tmp_path / "s.shlb").write_text(shader_text("        color c"))
+    session.reload(tmp_path / "s.shlb")
+    narrow = shader_text("        color c\n        float gone {0.5} (0, 1)")
+    (tmp_path / "s.shlb").write_text(narrow)
+    result = session.reload(tmp_path / "s.shlb")
+    assert result.moved["m"].unfit == ("gone",) and result.moved["m"].restored == ()
+    assert value_of(session, "m", "gone").item() == 0.5  # the default
+    assert parked(session.materials["m"]) == {("gone", "float"): 8.0}
+    (tmp_path / "s.shlb").write_text(shader_text("        color c"))
+    session.reload(tmp_path / "s.shlb")  # leaving again parks the value it had: 0.5
+    (tmp_path / "s.shlb").write_text(with_gone)
+    session.reload(tmp_path / "s.shlb")
+    assert value_of(session, "m", "gone").item() == 0.5
+
+
+def test_reload_settles_kept_values_in_dependency_order(tmp_path: Path) -> None:
+    """A kept bound is written before its dependents are judged: the kept full=0.3 keeps
+    partial=0.2 and clamps a new dependent's default 0.8 down to 0.3."""
+    first = shader_text("        color c\n        float full {1} (0, 1)\n"
+                        "        float partial {0.5} (0, full)")
+    session = Session.open(one_shader_scene(tmp_path, first))
+    session.set_value("m", "full", 0.3)
+    session.set_value("m", "partial", 0.2)
+    # Declared dependents first this time.
+    (tmp_path / "s.shlb").write_text(shader_text(
+        "        float third {0.8} (0, full)\n        float partial {0.5} (0, full)\n"
+        "        color c\n        float full {1} (0, 1)"))
+    result = session.reload(tmp_path / "s.shlb")
+    assert result.moved["m"].kept == ("partial", "c", "full")
+    material = session.materials["m"]
+    assert material["full"].item() == np.float32(0.3)
+    assert material["partial"].item() == np.float32(0.2)
+    assert material["third"].item() == np.float32(0.3)
+
+
+def test_material_parking_through_set_shader(library: Library) -> None:
+    """The Material API itself: Phong -> Toon parks all four Phong values, and they come
+    back exactly; set_shader's return value is unchanged (the values not kept)."""
+    material = Material(library.shaders["Phong"])
+    material["Shine"] = 123.25
+    material["Diffuse"] = [0.1, 0.2, 0.3, 0.4]
+    before = material.tobytes()
+    assert material.set_shader(library.shaders["Toon"]) == []
+    assert set(parked(material)) == {("Ambient", "color"), ("Diffuse", "color"),
+                                     ("Spot", "color"), ("Shine", "float")}
+    material["fullIntensity"] = 0.4
+    switch = material.switch_shader(library.shaders["Phong"])
+    assert switch.restored == ("Ambient", "Diffuse", "Spot", "Shine")
+    assert material.tobytes() == before
+    assert material.switch_shader(library.shaders["Toon"]).restored[:3] == (
+        "Base", "fullIntensity", "partialIntensity")
+    assert material["fullIntensity"].item() == np.float32(0.4)
+
+
+def test_snapshot_and_restore_are_exact(library: Library) -> None:
+    material = Material(library.shaders["Toon"])
+    material["fullIntensity"] = 0.6
+    state = material.snapshot()
+    version = material.version
+    material.set_shader(library.shaders["Phong"])
+    material["Shine"] = 3.0
+    assert material.snapshot() != state
+    material.restore(state)
+    assert material.snapshot() == state
+    assert material.shader is library.shaders["Toon"] and material["fullIntensity"] == 0.6
+    assert material.version > version  # the renderer must upload the restored bytes
+
+
+# --- a broken file keeps the last good version ---
+
+
+def test_a_broken_file_keeps_the_last_good_version_and_its_values(tmp_path: Path) -> None:
+    good = shader_text("        color c {rgb(1, 0, 0)}\n        float k {0.5} (0, 1)")
+    session = Session.open(one_shader_scene(tmp_path, good))
+    session.set_value("m", "k", 0.75)
+    material = session.materials["m"]
+    shader, data, version = material.shader, material.tobytes(), material.version
+    steps = session.undo_labels
+    path = tmp_path / "s.shlb"
+    broken = [
+        # (text, line of the error): a syntax error, a default out of range, a missing
+        # MainShader.
+        (good.replace("float k {0.5}", "float k {0.5"), 6),
+        (good.replace("float k {0.5} (0, 1)", "float k {5} (0, 1)"), 6),
+        (shader_text("        color c", main="Method { vec4 f() { return vec4(1.0); } }"), 1),
+    ]
+    for text, line in broken:
+        path.write_text(text)
+        result = session.reload(path)
+        assert not result.ok
+        assert any(d.path == str(path) and d.line == line for d in result.diagnostics), \
+            [d.format() for d in result.diagnostics]
+        assert result.diagnostics[0].format().startswith(f"{path}:")
+        assert session.broken == {str(path): result.diagnostics}
+        assert material.shader is shader and session.library.shaders["S"] is shader
+        assert material.tobytes() == data and material.version == version
+        assert session.undo_labels == steps and not result.moved
+    path.write_text(good.replace("rgb(1, 0, 0)", "rgb(0, 0, 1)"))
+    result = session.reload(path)
+    assert result.ok and session.broken == {}
+    assert material.shader is not shader and material["k"].item() == 0.75
+
+
+def test_an_unreadable_file_or_a_duplicate_name_is_refused(tmp_path: Path) -> None:
+    good = shader_text("        color c")
+    (tmp_path / "s.shlb").write_text(good)
+    (tmp_path / "t.shlb").write_text(shader_text("        color c", name="T"))
+    session = Session.open(write_scene(tmp_path, ["s.shlb", "t.shlb"], (
+        '[materials.m]\nshader = "S"\n'), '[[actors]]\nmesh = "box"\nmaterial = "m"\n'))
+    shader = session.materials["m"].shader
+    path = tmp_path / "s.shlb"
+    path.write_bytes(b"Shader S { \xff }")
+    assert "not UTF-8" in session.reload(path).diagnostics[0].message
+    path.write_text(good)
+    assert session.reload(path).unchanged == ["S"]
+    assert session.materials["m"].shader is shader  # the same text: not replaced
+    other = tmp_path / "t.shlb"
+    other.write_text(shader_text("        color c", name="S"))
+    result = session.reload(other)
+    assert not result.ok and "duplicate shader name 'S'" in result.diagnostics[0].message
+    assert session.library.shaders["S"] is shader and "T" in session.library.shaders
+    with pytest.raises(KeyError, match="not one of this scene's shader files"):
+        session.reload(ROOT / "assets/shaders/phong.shlb")
+
+
+def test_a_shader_removed_from_its_file_keeps_drawing_its_last_version(tmp_path: Path) -> None:
+    good = shader_text("        color c\n        float k {0.5}")
+    session = Session.open(one_shader_scene(tmp_path, good))
+    session.set_value("m", "k", 2.0)
+    shader = session.materials["m"].shader
+    path = tmp_path / "s.shlb"
+    path.write_text(shader_text("        color c", name="Other"))
+    result = session.reload(path)
+    assert result.ok and result.removed == ["S"] and result.kept_old == {"m": "S"}
+    assert "S" not in session.library.shaders and "Other" in session.library.shaders
+    assert session.materials["m"].shader is shader and session.materials["m"]["k"] == 2.0
+    path.write_text(good)
+    result = session.reload(path)
+    assert result.added == ["S"] and result.moved["m"].kept == ("c", "k")
+    assert session.materials["m"].shader is session.library.shaders["S"]
+    assert session.materials["m"]["k"] == 2.0
+
+
+def test_a_new_file_in_a_shader_folder_adds_its_shaders(tmp_path: Path) -> None:
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "s.shlb").write_text(shader_text("        color c"))
+    session = Session.open(write_scene(tmp_path, ["lib"], '[materials.m]\nshader = "S"\n',
+                                       '[[actors]]\nmesh = "box"\nmaterial = "m"\n'))
+    new = tmp_path / "lib" / "new.shlb"
+    new.write_text(shader_text("        color c {rgb(0, 1, 0)}", name="N"))
+    result = session.reload(new)
+    assert result.added == ["N"] and str(new) in session.library.files
+    session.set_shader("m", "N")
+    assert session.materials["m"]["c"].tolist() == [1.0, 1.0, 1.0, 1.0]  # c was kept
+
+
+def test_the_checker_can_refuse_a_file(tmp_path: Path) -> None:
+    good = shader_text("        color c")
+    checked: list[str] = []
+
+    def checker(shader: Shader) -> list[Diagnostic]:
+        checked.append(shader.name)
+        return [at(shader.source, shader.offset, "refused by the checker")] \
+            if "refuse" in shader.source.text else []
+
+    scene = one_shader_scene(tmp_path, good)
+    session = Session.open(scene, checker=checker)
+    shader = session.materials["m"].shader
+    path = tmp_path / "s.shlb"
+    path.write_text(good + "// refuse\n")
+    result = session.reload(path)
+    assert [d.message for d in result.diagnostics] == ["refused by the checker"]
+    assert session.materials["m"].shader is shader
+    path.write_text(good + "// fine\n")
+    assert session.reload(path).ok and checked == ["S", "S"]
+
+
+def test_a_glsl_error_found_by_the_compiler_keeps_the_last_good_version(tmp_path: Path) -> None:
+    """With the isolated compiler as checker, an error naga finds in method code is
+    reported at its .shlb line and nothing changes."""
+    require_adapter()
+    from wgshlb.glsl.assemble import assemble_fragment
+    from wgshlb.glsl.compile import IsolatedCompiler
+
+    good = shader_text("        color c")
+    with IsolatedCompiler() as compiler:
+        session = Session.open(one_shader_scene(tmp_path, good),
+                               checker=lambda s: compiler.compile(assemble_fragment(s)))
+        shader = session.materials["m"].shader
+        path = tmp_path / "s.shlb"
+        path.write_text(shader_text(
+            "        color c", main="Method {\n color MainShader() {\n"
+                                    " return material.c * undefinedThing;\n }\n }"))
+        result = session.reload(path)
+    assert not result.ok and result.diagnostics[0].path == str(path)
+    assert result.diagnostics[0].line == 9, result.diagnostics[0].format()
+    assert session.materials["m"].shader is shader
+
+
+def test_undo_after_a_reload_uses_the_new_version(tmp_path: Path) -> None:
+    first = shader_text("        color c\n        float k {0.5}\n        float gone {1}")
+    session = Session.open(one_shader_scene(tmp_path, first))
+    session.set_value("m", "k", 3.0)
+    session.set_value("m", "gone", 4.0)
+    (tmp_path / "s.shlb").write_text(shader_text("        color c\n        float k {0.5}"))
+    session.reload(tmp_path / "s.shlb")
+    new = session.library.shaders["S"]
+    material = session.materials["m"]
+    assert session.undo()  # gone back to 1, as a parked value now
+    assert material.shader is new and parked(material) == {("gone", "float"): 1.0}
+    assert session.undo()
+    assert material.shader is new and material["k"] == 0.5
+    assert session.redo() and session.redo()
+    assert material.shader is new and material["k"] == 3.0
+    assert parked(material) == {("gone", "float"): 4.0}
+
+
+def test_reload_redraws_with_the_new_version_and_a_broken_one_keeps_the_old(
+        renderer: Renderer, tmp_path: Path) -> None:
+    """Read back: red from the first version; still red after a broken reload; green
+    after a good one; blue after an edit of the value the shader draws."""
+    def centre() -> list[float]:
+        frame = renderer.render(session.scene, session.actors, 32, 32)
+        return np.round(frame.image[16, 16], 4).tolist()
+
+    red = shader_text("        color c {rgb(1, 0, 0)}")
+    session = Session.open(one_shader_scene(tmp_path, red))
+    assert centre() == [1.0, 0.0, 0.0, 1.0]
+    path = tmp_path / "s.shlb"
+    path.write_text(red.replace("rgb(1, 0, 0)}", "rgb(1, 0, 0)"))
+    assert not session.reload(path).ok
+    assert centre() == [1.0, 0.0, 0.0, 1.0]
+    path.write_text(red.replace("return material.c;", "return vec4(0.0, 1.0, 0.0, 1.0);"))
+    assert session.reload(path).ok
+    assert centre() == [0.0, 1.0, 0.0, 1.0]
+    path.write_text(red)
+    session.reload(path)
+    session.set_value("m", "c", [0.0, 0.0, 1.0, 1.0])
+    assert centre() == [0.0, 0.0, 1.0, 1.0]
+    session.undo()
+    assert centre() == [1.0, 0.0, 0.0, 1.0]
+
+
+# --- edits and undo ---
+
+
+@pytest.fixture
+def demo() -> Session:
+    return Session.open(ROOT / "assets/scenes/demo.toml")
+
+
+def test_a_value_write_and_its_clamped_dependents_are_one_step(demo: Session) -> None:
+    toon = demo.materials["toon"]
+    before = toon.tobytes()
+    clamped = demo.set_value("toon", "fullIntensity", 0.2)
+    assert list(clamped) == ["partialIntensity"]
+    assert toon["partialIntensity"] == np.float32(0.2)
+    assert demo.undo_labels == ["set toon.fullIntensity"]
+    assert demo.undo() and toon.tobytes() == before
+    assert demo.redo() and toon["partialIntensity"] == np.float32(0.2)
+
+
+def test_a_drag_is_one_step(demo: Session) -> None:
+    before = demo.materials["phong"].tobytes()
+    with demo.edit("drag Shine"):
+        for shine in np.linspace(1, 500, 200):
+            demo.set_value("phong", "Shine", float(shine))
+    assert demo.undo_labels == ["drag Shine"]
+    assert demo.materials["phong"]["Shine"] == 500.0
+    assert demo.undo() and demo.materials["phong"].tobytes() == before
+    assert not demo.undo()
+
+
+def test_refused_edits_change_nothing_and_add_no_step(demo: Session) -> None:
+    state = copy.deepcopy(demo.scene)
+    data = {n: m.tobytes() for n, m in demo.materials.items()}
+    refusals = [
+        (MaterialValueError, lambda: demo.set_value("phong", "Shine", 2000.0)),
+        (MaterialValueError, lambda: demo.set_value("phong", "Diffuse", [1.0, 0.0])),
+        (KeyError, lambda: demo.set_value("phong", "Shininess", 1.0)),
+        (KeyError, lambda: demo.set_value("nope", "Shine", 1.0)),
+        (KeyError, lambda: demo.set_shader("phong", "Nope")),
+        (SessionError, lambda: demo.remove_material("phong")),  # an actor uses it
+        (SessionError, lambda: demo.rename_material("phong", "toon")),
+        (SessionError, lambda: demo.add_material("a.b", "Phong")),
+        (MaterialValuesError, lambda: demo.add_material("new", "Phong", {"Shine": -1})),
+        (SessionError, lambda: demo.add_actor("x", "teapot", "phong")),
+        (SessionError, lambda: demo.add_actor("x", "box", "phong", position=[0, float("nan"), 0])),
+        (SessionError, lambda: demo.add_actor("toon sphere", "box", "phong")),
+        (KeyError, lambda: demo.add_actor("x", "box", "nope")),
+        (SessionError, lambda: demo.move_actor(0, position=[1, 2, 3], scale=[1, 2])),
+        (SessionError, lambda: demo.rename_actor(0, "")),
+        (IndexError, lambda: demo.assign(7, "phong")),
+        (KeyError, lambda: demo.assign("nobody", "phong")),
+    ]
+    for error, edit in refusals:
+        with pytest.raises(error):
+            edit()
+        assert demo.scene == state and {n: m.tobytes() for n, m in demo.materials.items()} \
+            == data
+    assert demo.undo_labels == [] and not demo.has_unsaved_changes
+    demo.set_value("phong", "Shine", 40.0)  # the value it has: nothing changed
+    demo.move_actor("toon sphere")
+    assert demo.undo_labels == []
+
+
+def test_a_new_edit_after_undo_clears_redo(demo: Session) -> None:
+    demo.set_value("phong", "Shine", 1.0)
+    demo.set_value("phong", "Shine", 2.0)
+    demo.undo()
+    assert demo.redo_labels == ["set phong.Shine"]
+    demo.move_actor(0, position=[0, 1, 0])
+    assert demo.redo_labels == [] and not demo.redo()
+    assert demo.undo_labels == ["set phong.Shine", "move phong sphere"]
+
+
+def test_structure_edits_keep_objects_and_order(demo: Session) -> None:
+    actors, materials = demo.actors, demo.materials
+    toon = demo.materials["toon"]
+    sphere = demo.actor("toon sphere")
+    demo.rename_material("toon", "cartoon")
+    assert list(demo.materials) == ["phong", "orennayar", "cartoon"]
+    assert list(demo.scene.materials) == list(demo.materials)
+    assert demo.scene.actors[2].material == "cartoon" and sphere.material is toon
+    demo.add_actor("cube", "box", "cartoon", position=1.5, index=0)
+    assert demo.actors[0].name == "cube" and demo.scene.actors[0].position == (1.5, 1.5, 1.5)
+    demo.remove_actor("toon sphere")
+    demo.add_material("steel", "Phong", {"Shine": 300})
+    demo.assign("cube", "steel")
+    demo.remove_material("cartoon")
+    assert "cartoon" not in demo.materials and demo.actors[0].material is demo.materials["steel"]
+    while demo.undo():
+        pass
+    assert demo.actors is actors and demo.materials is materials
+    assert demo.materials["toon"] is toon and demo.actor("toon sphere") is sphere
+    assert [a.name for a in demo.actors] == ["phong sphere", "oren-nayar sphere", "toon sphere"]
+    assert demo.scene == load_scene(ROOT / "assets/scenes/demo.toml").scene
+
+
+# --- random edits: undo and redo return to every earlier state ---
+
+
+@pytest.fixture(scope="module")
+def kinds_scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("kinds")
+    (folder / "kinds.shlb").write_text(KINDS)
+    return write_scene(folder, [str(SHADERS), "kinds.shlb"], (
+        '[materials.shiny]\nshader = "Phong"\nShine = 80.0\n\n'
+        '[materials.toon]\nshader = "Toon"\n\n'
+        '[materials.kinds]\nshader = "Kinds"\nflag = false\n'), (
+        '[[actors]]\nname = "a"\nmesh = "box"\nmaterial = "shiny"\n\n'
+        '[[actors]]\nname = "b"\nmesh = "sphere"\ntessellation = 0\nmaterial = "toon"\n\n'
+        '[[actors]]\nname = "c"\nmesh = "plane"\nmaterial = "kinds"\n'))
+
+
+def snapshot(session: Session) -> tuple:
+    """Everything an edit may change, by value and by object identity."""
+    return (
+        copy.deepcopy(session.scene),
+        [(name, id(m), id(m.shader), m.tobytes(), sorted(
+            (n, t.shlb, v.tobytes()) for (n, t), v in m.parked.items()))
+         for name, m in session.materials.items()],
+        [(id(a), a.name, id(a.material), a.mesh_key, a.position, a.rotation, a.scale, a.visible)
+         for a in session.actors],
+    )
+
+
+def consistent(session: Session) -> None:
+    """The model and what is drawn agree."""
+    assert list(session.materials) == list(session.scene.materials)
+    assert [a.name for a in session.actors] == [a.name for a in session.scene.actors]
+    for drawn, model in zip(session.actors, session.scene.actors, strict=True):
+        assert session.materials[model.material] is drawn.material
+        assert (drawn.position, drawn.rotation, drawn.scale, drawn.visible) == (
+            model.position, model.rotation, model.scale, model.visible)
+    for name, material in session.materials.items():
+        assert session.scene.materials[name].shader == material.shader.name
+
+
+def components(prop_type: PropertyType) -> st.SearchStrategy:
+    scalar = prop_type.element.scalar
+    number = {"float": st.floats(-1.5, 1.5, width=32), "int": st.integers(-7, 7),
+              "uint": st.integers(-1, 9), "bool": st.booleans()}[scalar]
+    if prop_type.components == 1:
+        return number
+    return st.lists(number, min_size=prop_type.components, max_size=prop_type.components)
+
+
+NAMES = ["shiny", "toon", "kinds", "fresh", "other", "a.b"]
+ACTORS = ["a", "b", "c", "d", "e"]
+VECTOR = st.one_of(st.lists(st.floats(-10, 10, width=32), min_size=3, max_size=3),
+                   st.floats(-10, 10), st.just([0.0, float("inf"), 0.0]))
+REFUSED = (KeyError, IndexError, ValueError)  # ValueError: SessionError, MaterialValue(s)Error
+
+
+def random_edit(session: Session, data: st.DataObject) -> str:
+    """One random edit, often a refused one; returns its kind."""
+    def material() -> str:
+        return data.draw(st.sampled_from([*session.materials, "missing"]))
+
+    def actor() -> int | str:
+        return data.draw(st.one_of(st.integers(-1, len(session.actors)),
+                                   st.sampled_from(ACTORS)))
+
+    def set_some(name: str) -> None:
+        if name not in session.materials:
+            session.set_value(name, "x", 1)
+        props = session.materials[name].shader.properties
+        prop = data.draw(st.sampled_from(props))
+        session.set_value(name, prop.name, data.draw(components(prop.type)))
+
+    kind = data.draw(st.sampled_from([
+        "set", "set", "set", "drag", "shader", "assign", "add material", "remove material",
+        "rename material", "add actor", "remove actor", "rename actor", "move", "visible"]))
+    event(kind)
+    if kind == "set":
+        set_some(material())
+    elif kind == "drag":
+        name = material()
+        with session.edit("drag"):
+            for _ in range(data.draw(st.integers(1, 4))):
+                with contextlib.suppress(*REFUSED):  # a refused write: the drag goes on
+                    set_some(name)
+    elif kind == "shader":
+        session.set_shader(material(), data.draw(st.sampled_from(
+            [*session.library.shaders, "Missing"])))
+    elif kind == "assign":
+        session.assign(actor(), material())
+    elif kind == "add material":
+        session.add_material(data.draw(st.sampled_from(NAMES)),
+                             data.draw(st.sampled_from(list(session.library.shaders))))
+    elif kind == "remove material":
+        unused = [n for n, m in session.materials.items()
+                  if all(a.material is not m for a in session.actors)]
+        # Mostly one that no actor uses, which can go; sometimes any, often refused.
+        session.remove_material(data.draw(st.sampled_from(unused)) if unused and data.draw(
+            st.booleans()) else material())
+    elif kind == "rename material":
+        session.rename_material(material(), data.draw(st.sampled_from(
+            ["fresh", "renamed", "other", *NAMES])))
+    elif kind == "add actor":
+        mesh, tessellation = data.draw(st.sampled_from(
+            [("box", None), ("plane", None), ("sphere", 0), ("sphere", 1), ("teapot", None)]))
+        session.add_actor(data.draw(st.sampled_from(ACTORS)), mesh, material(),
+                          position=data.draw(VECTOR), tessellation=tessellation,
+                          index=data.draw(st.none() | st.integers(0, len(session.actors))))
+    elif kind == "remove actor":
+        session.remove_actor(actor())
+    elif kind == "rename actor":
+        session.rename_actor(actor(), data.draw(st.sampled_from(ACTORS)))
+    elif kind == "move":
+        session.move_actor(actor(), **data.draw(st.fixed_dictionaries({}, optional={
+            "position": VECTOR, "rotation": VECTOR, "scale": VECTOR})))
+    else:
+        session.set_visible(actor(), data.draw(st.booleans()))
+    return kind
+
+
+def saved_and_loaded(session: Session, folder: Path) -> None:
+    """Save, load and build: the same scene model and the same material bytes."""
+    folder.mkdir(exist_ok=True)
+    path = session.save(folder / "saved.toml")
+    assert not session.has_unsaved_changes
+    again = build_scene(load_scene(path))
+    assert again.file.scene == session.scene
+    assert list(again.materials) == list(session.materials)
+    for name, material in session.materials.items():
+        assert again.materials[name].shader.name == material.shader.name
+        assert again.materials[name].tobytes() == material.tobytes(), name
+    assert [(a.name, a.mesh_key, a.position, a.rotation, a.scale, a.visible)
+            for a in again.actors] == [(a.name, a.mesh_key, a.position, a.rotation, a.scale,
+                                        a.visible) for a in session.actors]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_undo_and_redo_return_to_every_earlier_state(kinds_scene: Path,
+                                                     data: st.DataObject) -> None:
+    session = Session.open(kinds_scene)
+    states = [snapshot(session)]
+    for _ in range(data.draw(st.integers(1, 20), label="edits")):
+        steps = len(session.undo_labels)
+        try:
+            kind = random_edit(session, data)
+            event(f"{kind}: {'a step' if len(session.undo_labels) > steps else 'no step'}")
+        except REFUSED:
+            assert len(session.undo_labels) == steps and snapshot(session) == states[-1]
+        consistent(session)
+        if len(session.undo_labels) == steps + 1:
+            assert session.redo_labels == [] and session.has_unsaved_changes
+            states.append(snapshot(session))
+        else:  # no step: nothing may have changed
+            assert len(session.undo_labels) == steps and snapshot(session) == states[-1]
+    for earlier in reversed(states[:-1]):
+        assert session.undo()
+        assert snapshot(session) == earlier
+        consistent(session)
+    assert not session.undo() and not session.has_unsaved_changes
+    for later in states[1:]:
+        assert session.redo()
+        assert snapshot(session) == later
+        consistent(session)
+    assert not session.redo()
+    assert session.has_unsaved_changes == (len(states) > 1)
+    with tempfile.TemporaryDirectory() as folder:
+        saved_and_loaded(session, Path(folder))
+
+
+# --- save ---
+
+
+def test_save_round_trips_every_kind_of_value_in_its_natural_form(kinds_scene: Path,
+                                                                   tmp_path: Path) -> None:
+    session = Session.open(kinds_scene)
+    session.set_value("kinds", "flag", True)  # its default, but set: written
+    session.set_value("kinds", "steps", -4)
+    session.set_value("kinds", "levels", 4000000000)
+    session.set_value("kinds", "warp", [[2.0, 0.5], [0.0, 1.0]])
+    session.set_value("kinds", "tints", [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]])
+    session.set_value("kinds", "high", 0.3)
+    session.set_value("kinds", "low", 0.3)  # at its bound, which is not a float32 number
+    session.set_value("shiny", "Shine", 0.1)
+    saved_and_loaded(session, tmp_path)
+    data = tomllib.loads((tmp_path / "saved.toml").read_text())
+    assert data["materials"]["kinds"] == {
+        "shader": "Kinds", "steps": -4, "levels": 4000000000, "flag": True,
+        "warp": [[2.0, 0.5], [0.0, 1.0]], "tints": [[0.1, 0.2, 0.3, 1.0], [0.4, 0.5, 0.6, 1.0]],
+        "low": 0.3, "high": 0.3}
+    assert data["materials"]["shiny"] == {"shader": "Phong", "Shine": 0.1}  # not 0.100000001
+    assert data["materials"]["toon"] == {"shader": "Toon"}  # never edited: as it was
+
+
+def test_a_value_clamped_to_an_inexact_bound_saves_and_loads(tmp_path: Path) -> None:
+    """full / 3 is no float32 number: `part` is clamped to the float32 nearest to it,
+    whose shortest decimal lies just beyond the bound, where a scene file's value (checked
+    as given) would be refused. The saved value is the bound itself."""
+    session = Session.open(one_shader_scene(tmp_path, shader_text(
+        "        color c\n        float full {1} (0, 1)\n        float part {0.1} (0, full / 3)")))
+    session.set_value("m", "part", 0.3)
+    session.set_value("m", "full", 0.01643821910955478)
+    material = session.materials["m"]
+    bound = material.current_range("part")[1]
+    assert float(str(np.float32(material["part"].item()))) > bound  # the hard case
+    assert session.scene.materials["m"].values["part"] == bound
+    saved_and_loaded(session, tmp_path / "saved")
+
+
+@settings(max_examples=200, deadline=None)
+@given(value=st.floats(width=32, allow_nan=False, allow_infinity=False))
+def test_every_float32_value_saves_as_a_number_that_loads_the_same_bytes(value: float) -> None:
+    from wgshlb.language.types import TYPES
+    from wgshlb.language.values import coerce
+    from wgshlb.scene.scene_file import toml_value
+
+    written = toml_value(PropertyType(TYPES["float"]), np.array(np.float32(value)))
+    assert isinstance(written, float)
+    loaded = tomllib.loads(tomli_w.dumps({"v": written}))["v"]
+    assert np.float32(coerce(PropertyType(TYPES["float"]), loaded)[0]).tobytes() == \
+        np.float32(value).tobytes()
+
+
+def test_unsaved_changes(demo: Session, tmp_path: Path) -> None:
+    assert not demo.has_unsaved_changes
+    demo.set_value("phong", "Shine", 10.0)
+    assert demo.has_unsaved_changes and demo.dirty
+    demo.save(tmp_path / "demo.toml")
+    assert not demo.has_unsaved_changes and demo.path == tmp_path / "demo.toml"
+    demo.undo()
+    assert demo.has_unsaved_changes
+    demo.redo()
+    assert not demo.has_unsaved_changes  # back at the saved step
+    demo.undo()
+    demo.set_value("phong", "Shine", 11.0)  # the saved step is gone from redo
+    assert demo.has_unsaved_changes
+    demo.save()
+    assert not demo.has_unsaved_changes
+    assert load_scene(tmp_path / "demo.toml").scene.materials["phong"].values["Shine"] == 11.0
+
+
+def test_a_reload_that_changes_values_is_an_unsaved_change(tmp_path: Path) -> None:
+    first = shader_text("        color c\n        float k {0.5}")
+    session = Session.open(one_shader_scene(tmp_path, first, "k = 2.0"))
+    path = tmp_path / "s.shlb"
+    path.write_text(first.replace("float k {0.5}", "float k {0.5}\n        float j {1}"))
+    session.reload(path)
+    assert not session.has_unsaved_changes  # the file would say the same
+    path.write_text(first.replace("float k {0.5}", "int k {1}"))
+    session.reload(path)
+    assert session.has_unsaved_changes  # k = 2.0 no longer fits: save writes otherwise
+    session.save()
+    # The float 2.0 is parked, which is not saved; the int k is at its default.
+    assert load_scene(tmp_path / "scene.toml").scene.materials["m"].values == {}
+
+
+def test_save_elsewhere_rebases_relative_paths(tmp_path: Path) -> None:
+    source = tmp_path / "a"
+    source.mkdir()
+    (source / "mesh.obj").write_text((ROOT / "tests/data/quad.obj").read_text())
+    scene = one_shader_scene(source, shader_text("        color c"))
+    session = Session.open(scene)
+    session.add_actor("quad", "mesh.obj", "m")
+    session.remove_actor("quad")
+    target = tmp_path / "b" / "c"
+    target.mkdir(parents=True)
+    session.save(target / "scene.toml")
+    assert session.scene.shaders == ["../../a/s.shlb"]
+    session.undo()  # the removed actor comes back with its path rebased too
+    assert session.scene.actors[-1].mesh == "../../a/mesh.obj"
+    saved_and_loaded(session, target)
+
+
+def test_an_edit_group_refuses_undo_save_and_reload(demo: Session, tmp_path: Path) -> None:
+    with demo.edit("drag"):
+        demo.set_value("phong", "Shine", 5.0)
+        for refused in (demo.undo, demo.redo, lambda: demo.save(tmp_path / "x.toml"),
+                        lambda: demo.reload(SHADERS / "phong.shlb")):
+            with pytest.raises(RuntimeError, match="inside the edit 'drag'"):
+                refused()
+    assert demo.undo_labels == ["drag"]
