@@ -18,9 +18,17 @@ from pathlib import Path
 
 import wgpu
 
+from wgshlb.glsl.bindings import MATERIAL_GROUP
 from wgshlb.language.library import load_library
 from wgshlb.material import Material
-from wgshlb.render.renderer import FramePlan, FrameStats, Renderer, encode_draws
+from wgshlb.render.renderer import (
+    DrawCommand,
+    FramePlan,
+    FrameStats,
+    FrameTarget,
+    Renderer,
+    encode_draws,
+)
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import builtin_mesh
 from wgshlb.scene.model import Camera, Light, Scene
@@ -68,52 +76,53 @@ def median(function: Callable[[], object], frames: int) -> float:
     return statistics.median(times)
 
 
-def begin_pass(renderer: Renderer, plan: FramePlan) -> tuple:
+def begin_pass(renderer: Renderer, target: FrameTarget,
+               plan: FramePlan) -> tuple[wgpu.GPUCommandEncoder, wgpu.GPURenderPassEncoder]:
     encoder = renderer.device.create_command_encoder()
-    pass_ = encoder.begin_render_pass(
-        color_attachments=[{"view": plan.targets.color.create_view(), "load_op": "clear",
-                            "clear_value": plan.background, "store_op": "store"}],
-        depth_stencil_attachment={"view": plan.targets.depth.create_view(),
-                                  "depth_clear_value": 0.0, "depth_load_op": "clear",
-                                  "depth_store_op": "discard"})
-    pass_.set_bind_group(0, renderer._frame_group)
-    pass_.set_bind_group(2, renderer._actor_group)
-    return encoder, pass_
+    return encoder, renderer.begin_pass(encoder, target, plan.background)
 
 
-def finish(renderer: Renderer, plan: FramePlan, encoder: wgpu.GPUCommandEncoder) -> None:
+def finish(renderer: Renderer, target: FrameTarget, encoder: wgpu.GPUCommandEncoder) -> None:
     renderer.device.queue.submit([encoder.finish()])
-    renderer.device.queue.read_texture({"texture": plan.targets.color},
-                                       {"bytes_per_row": plan.width * 16},
-                                       (plan.width, plan.height, 1))
+    renderer.device.queue.read_texture({"texture": target.image},
+                                       {"bytes_per_row": target.width * 16},
+                                       (target.width, target.height, 1))
 
 
-def bare_frame(renderer: Renderer, plan: FramePlan) -> None:
+def planned_draws(renderer: Renderer, plan: FramePlan, target: FrameTarget) -> list[DrawCommand]:
+    """The draws our renderer makes of `plan`, its buffers written."""
+    stats = FrameStats()
+    renderer.upload(plan, stats)
+    return renderer.draw_commands(plan, target, stats)
+
+
+def bare_frame(renderer: Renderer, plan: FramePlan, target: FrameTarget,
+               draws: list[DrawCommand]) -> None:
     """The draws our renderer planned, issued with nothing else around them."""
-    encoder, pass_ = begin_pass(renderer, plan)
-    encode_draws(pass_, plan.draws)
+    encoder, pass_ = begin_pass(renderer, target, plan)
+    encode_draws(pass_, draws)
     pass_.end()
-    finish(renderer, plan, encoder)
+    finish(renderer, target, encoder)
 
 
-def naive_frame(renderer: Renderer, plan: FramePlan, actors: list[RenderActor]) -> None:
+def naive_frame(renderer: Renderer, plan: FramePlan, target: FrameTarget,
+                actors: list[RenderActor]) -> None:
     """The seed's loop: per actor, every frame, select the program, rewrite and bind the
     material, draw it alone."""
-    encoder, pass_ = begin_pass(renderer, plan)
+    encoder, pass_ = begin_pass(renderer, target, plan)
     stats = FrameStats()
     queue = renderer.device.queue
     for index, actor in enumerate(actors):
-        _, pipeline = renderer.pipeline_for(actor.material, 1, stats)
-        pass_.set_pipeline(pipeline)
+        pass_.set_pipeline(renderer.pipeline_for(actor.material, target.format, 1, stats))
         binding = renderer.material_binding(actor.material, stats)
         queue.write_buffer(binding.buffer, 0, actor.material.tobytes())
-        pass_.set_bind_group(1, binding.bind_group)
-        mesh = renderer.mesh_buffers(actor)
+        pass_.set_bind_group(MATERIAL_GROUP, binding.bind_group)
+        mesh = renderer.mesh_buffers(actor.mesh_key, actor.mesh)
         pass_.set_vertex_buffer(0, mesh.vertices)
         pass_.set_index_buffer(mesh.indices, wgpu.IndexFormat.uint32)
         pass_.draw_indexed(mesh.index_count, 1, 0, 0, index)
     pass_.end()
-    finish(renderer, plan, encoder)
+    finish(renderer, target, encoder)
 
 
 def main() -> None:
@@ -152,9 +161,12 @@ def main() -> None:
                 statistics.median(getattr(t, name) for t in keep) * 1000
                 for name in ("update", "encode", "submit", "gpu_readback"))
             plan = renderer.prepare(scene, actors, size, size)
-            bare = median(lambda plan=plan: bare_frame(renderer, plan), args.frames)
-            naive = median(lambda plan=plan, actors=actors: naive_frame(renderer, plan, actors),
-                           args.frames)
+            target = renderer.offscreen_target(size, size)
+            draws = planned_draws(renderer, plan, target)
+            bare = median(lambda plan=plan, target=target, draws=draws:
+                          bare_frame(renderer, plan, target, draws), args.frames)
+            naive = median(lambda plan=plan, target=target, actors=actors:
+                           naive_frame(renderer, plan, target, actors), args.frames)
             mode = "shared" if shared else "distinct"
             theirs = pygfx.get(count, {}).get(mode) if isinstance(pygfx, dict) else None
             pygfx_cells = (f"{theirs * 1000:>8.2f} {theirs / total:>10.2f}" if theirs
@@ -197,13 +209,13 @@ def bind_group_cost(renderer: Renderer, size: int, frames: int) -> None:
     with their 1,000 material bind groups, and with only the first one bound."""
     scene, actors = grid_scene(1000, False)
     plan = renderer.prepare(scene, actors, size, size)
-    switching = median(lambda: bare_frame(renderer, plan), frames)
-    groups = [draw.bind_group for draw in plan.draws]
-    for draw in plan.draws[1:]:
+    target = renderer.offscreen_target(size, size)
+    draws = planned_draws(renderer, plan, target)
+    switching = median(lambda: bare_frame(renderer, plan, target, draws), frames)
+    groups = [draw.bind_group for draw in draws]
+    for draw in draws[1:]:
         draw.bind_group = None
-    one_group = median(lambda: bare_frame(renderer, plan), frames)
-    for draw, group in zip(plan.draws, groups, strict=True):
-        draw.bind_group = group
+    one_group = median(lambda: bare_frame(renderer, plan, target, draws), frames)
     print(f"\n1,000 draws of distinct materials, bare loop ({size}x{size}): "
           f"{switching * 1000:.2f} ms with a bind-group switch per draw, "
           f"{one_group * 1000:.2f} ms with one group bound: "

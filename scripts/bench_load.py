@@ -57,7 +57,7 @@ GENERATED_SHADER = """Shader Generated{index}
 FIRST_FRAME = """
 import json, time
 start = time.perf_counter()
-from wgshlb.render.renderer import Renderer
+from wgshlb.render.renderer import FrameStats, Renderer
 from wgshlb.scene.build import build_scene
 from wgshlb.scene.scene_file import load_scene
 imported = time.perf_counter()
@@ -65,8 +65,11 @@ built = build_scene(load_scene(__import__("pathlib").Path("assets/scenes/demo.to
 renderer = Renderer(isolate=False)
 ready = time.perf_counter()
 plan = renderer.prepare(built.file.scene, built.actors, 480, 200)
+target = renderer.offscreen_target(480, 200)
+renderer.draw_commands(plan, target, FrameStats())  # creates the pipelines
 prepared = time.perf_counter()
-renderer.execute(plan)
+renderer.execute(plan, target)
+renderer.read_back(target)
 first = time.perf_counter()
 renderer.render(built.file.scene, built.actors, 480, 200)
 second = time.perf_counter()

@@ -1,0 +1,258 @@
+"""Fragment programs: each Shader's assembled GLSL, its compile in the worker (blocking or
+in the background), its pipelines per (color format, sample count), the last good
+program of each shader name, and the magenta fallback.
+
+Lifetimes: a Program is shared by every Shader object with the same GLSL and lives as
+long as one of them does (or a material still draws with it as its last good version);
+then it and its pipelines are released. Shaders are tracked by identity with a
+finalizer, so this module keeps none of them alive and never hashes one.
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import itertools
+import weakref
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import wgpu
+
+from wgshlb.diagnostics import Diagnostic, DiagnosticError
+from wgshlb.glsl.assemble import AssembledShader, assemble_fragment
+from wgshlb.glsl.bindings import FRAGMENT_OUTPUT_LOCATION
+from wgshlb.glsl.compile import IsolatedCompiler
+from wgshlb.glsl.pipeline_state import create_material_pipeline, vertex_module
+from wgshlb.language.model import Shader
+from wgshlb.layout.block import BlockLayout
+from wgshlb.render.stats import FrameStats
+
+# Drawn where a material has no good version of its shader, as Unity's magenta: a color
+# no shipped shader produces by accident. It reads no material block.
+FALLBACK_GLSL = f"""#version 450
+layout(location = {FRAGMENT_OUTPUT_LOCATION}) out vec4 wgshlb_fallback;
+void main() {{ wgshlb_fallback = vec4(1.0, 0.0, 1.0, 1.0); }}
+"""
+FALLBACK_COLOR = (1.0, 0.0, 1.0, 1.0)
+
+
+class Compiler(Protocol):
+    """What the renderer needs of wgshlb.glsl.compile.IsolatedCompiler."""
+
+    def submit(self, assembled: AssembledShader) -> int: ...
+    def result(self, request_id: int) -> list[Diagnostic] | None: ...
+    def wait(self, request_id: int, timeout: float | None = None) -> list[Diagnostic] | None: ...
+    def compile(self, assembled: AssembledShader) -> list[Diagnostic]: ...
+    def discard(self, request_id: int) -> None: ...
+    def close(self) -> None: ...
+
+
+class Status(enum.Enum):
+    PENDING = "pending"
+    READY = "ready"
+    FAILED = "failed"
+
+
+# Module constants for the per-material checks of every frame: an Enum member lookup
+# (Status.READY) costs a class attribute access through EnumType each time.
+PENDING, READY, FAILED = Status.PENDING, Status.READY, Status.FAILED
+
+
+LayoutSignature = tuple[int, tuple[tuple[str, str, int], ...]]
+
+
+def layout_signature(layout: BlockLayout) -> LayoutSignature:
+    """Equal for two blocks whose bytes mean the same: a pipeline of one can draw with a
+    buffer written for the other."""
+    return layout.size, tuple((m.name, m.glsl_type, m.offset) for m in layout.members)
+
+
+@dataclass(eq=False)
+class Program:
+    key: str  # of the GLSL text
+    glsl: str
+    layout: LayoutSignature
+    serial: int  # creation order: the newest ready program of a name is its last good one
+    status: Status = Status.PENDING
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+    names: set[str] = field(default_factory=set)
+    module: wgpu.GPUShaderModule | None = None
+    pipelines: dict[tuple[str, int], wgpu.GPURenderPipeline] = field(default_factory=dict)
+
+
+@dataclass(eq=False)
+class ShaderState:
+    """What the renderer knows of one Shader object."""
+
+    name: str
+    program: Program
+    layout: LayoutSignature
+
+
+def _glsl_key(glsl: str) -> str:
+    return hashlib.sha256(glsl.encode("utf-8")).hexdigest()[:16]
+
+
+class Programs:
+    """Shader objects to compiled programs and pipelines.
+
+    - not `isolate`: compiled in this process when first drawn (trusted shaders only: a
+      naga abort would end the process);
+    - `isolate`, not `background`: compiled in the worker at first sight, blocking;
+    - `isolate` and `background`: submitted to the worker; `poll()` collects answers.
+    """
+
+    def __init__(self, device: wgpu.GPUDevice, layout: wgpu.GPUPipelineLayout, *,
+                 isolate: bool, background: bool, compiler: Compiler | None = None) -> None:
+        self.device = device
+        self.isolate = isolate or compiler is not None
+        self.background = background and self.isolate
+        self.errors: dict[str, list[Diagnostic]] = {}  # shader name -> why it failed
+        self._layout = layout
+        self._vertex = vertex_module(device)
+        self._compiler = compiler
+        self._own_compiler = compiler is None  # started here, so closed here
+        # id(Shader) -> state, until it dies. Public for the renderer's per-material fast
+        # path (a dict lookup instead of a call to `state`); only this class writes it.
+        self.states: dict[int, ShaderState] = {}
+        self._programs: weakref.WeakValueDictionary[str, Program] = \
+            weakref.WeakValueDictionary()
+        self._pending: dict[int, Program] = {}  # request id -> program, kept until answered
+        self._last_good: weakref.WeakValueDictionary[str, Program] = \
+            weakref.WeakValueDictionary()
+        self._failed_serial: dict[str, int] = {}  # name -> serial of the failure shown
+        self._serials = itertools.count()
+        # Its layout matches no block's: no material's bytes are ever "compatible" with it.
+        self.fallback = Program("fallback", FALLBACK_GLSL, (-1, ()), -1, Status.READY)
+
+    def close(self) -> None:
+        if self._compiler is not None and self._own_compiler:
+            self._compiler.close()
+            self._compiler = None
+        elif self._compiler is not None:  # someone else's: only forget our requests
+            for request in self._pending:
+                self._compiler.discard(request)
+        self.states.clear()
+        self._pending.clear()
+        self.fallback.module = None
+        self.fallback.pipelines.clear()
+
+    def _worker(self) -> Compiler:
+        if self._compiler is None:
+            self._compiler = IsolatedCompiler()  # started at the first new shader
+        return self._compiler
+
+    # --- shaders to programs ---
+
+    def state(self, shader: Shader) -> ShaderState:
+        state = self.states.get(id(shader))
+        if state is not None:
+            return state
+        try:
+            assembled = assemble_fragment(shader)
+        except DiagnosticError as error:  # the target refuses it (e.g. a block too large)
+            if not self.background:
+                raise
+            return self._register(shader, self._unassembled(shader, error.diagnostics))
+        key = _glsl_key(assembled.glsl)
+        program = self._programs.get(key)
+        if program is None:
+            program = Program(key, assembled.glsl, layout_signature(assembled.layout),
+                              next(self._serials))
+            self._programs[key] = program
+            program.names.add(shader.name)
+            self._start(program, assembled)
+        else:
+            program.names.add(shader.name)
+            if program.status is not Status.PENDING:  # file it under its new name too
+                self._settle(program, program.diagnostics)
+        return self._register(shader, program)
+
+    def _register(self, shader: Shader, program: Program) -> ShaderState:
+        state = ShaderState(shader.name, program, program.layout)
+        self.states[id(shader)] = state
+        # Popped when the Shader dies, before its id can be reused; the finalizer holds
+        # the dict, not this object, and is not run at exit.
+        weakref.finalize(shader, self.states.pop, id(shader), None).atexit = False
+        return state
+
+    def _unassembled(self, shader: Shader, diagnostics: list[Diagnostic]) -> Program:
+        """A failed program without GLSL; its layout matches no other, so no other
+        version's pipeline is ever drawn with its materials' bytes."""
+        serial = next(self._serials)
+        program = Program(f"unassembled:{serial}", "", (-1, ()), serial, names={shader.name})
+        self._settle(program, diagnostics)
+        return program
+
+    def _start(self, program: Program, assembled: AssembledShader) -> None:
+        if not self.isolate:
+            self._settle(program, [])
+        elif self.background:
+            self._pending[self._worker().submit(assembled)] = program
+        else:
+            self._settle(program, self._worker().compile(assembled))
+
+    def _settle(self, program: Program, diagnostics: list[Diagnostic]) -> None:
+        if diagnostics:
+            program.status, program.diagnostics = Status.FAILED, diagnostics
+            for name in program.names:
+                self.errors[name] = diagnostics
+                self._failed_serial[name] = program.serial
+            return
+        program.status = Status.READY
+        for name in program.names:
+            last = self._last_good.get(name)
+            if last is None or last.serial < program.serial:
+                self._last_good[name] = program
+            # A newer good version clears the error of an older broken one.
+            if self._failed_serial.get(name, -1) < program.serial:
+                self.errors.pop(name, None)
+                self._failed_serial.pop(name, None)
+
+    def poll(self) -> None:
+        """Collect the worker's answers that have arrived; never waits."""
+        if not self._pending:
+            return
+        compiler = self._worker()
+        for request, program in list(self._pending.items()):
+            diagnostics = compiler.result(request)
+            if diagnostics is not None:
+                del self._pending[request]
+                self._settle(program, diagnostics)
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Wait for every pending compile (each up to `timeout` seconds); True when none
+        is left pending."""
+        if self._pending:
+            compiler = self._worker()
+            for request, program in list(self._pending.items()):
+                diagnostics = compiler.wait(request, timeout)
+                if diagnostics is not None:
+                    del self._pending[request]
+                    self._settle(program, diagnostics)
+        return not self._pending
+
+    def last_good(self, name: str) -> Program | None:
+        return self._last_good.get(name)
+
+    # --- pipelines ---
+
+    def pipeline(self, program: Program, color_format: str, sample_count: int,
+                 stats: FrameStats) -> wgpu.GPURenderPipeline:
+        pipeline = program.pipelines.get((color_format, sample_count))
+        if pipeline is None:
+            if program.module is None:
+                program.module = self.device.create_shader_module(code=program.glsl,
+                                                                  label="material_frag")
+            pipeline = program.pipelines[(color_format, sample_count)] = \
+                create_material_pipeline(self.device, self._vertex, program.module,
+                                         color_format, sample_count, self._layout)
+            stats.pipelines_compiled += 1
+        return pipeline
+
+    def counts(self) -> dict[str, int]:
+        programs = list(self._programs.values())
+        return {"shaders": len(self.states), "programs": len(programs),
+                "pipelines": sum(len(p.pipelines) for p in programs),
+                "compiles_pending": len(self._pending)}
