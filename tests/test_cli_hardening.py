@@ -352,3 +352,16 @@ def test_ctrl_c_during_start_up_and_rendering(delay: float, tmp_path: Path) -> N
     assert [p.name for p in tmp_path.iterdir()] in ([], ["demo.png"])
     if out.exists():
         assert Image.open(out).size == (960, 400)
+
+
+def test_an_import_error_caused_by_ctrl_c_counts_as_ctrl_c() -> None:
+    from wgshlb.__main__ import interrupted
+
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as inner:
+            raise ImportError("numpy C-extensions failed") from inner
+    except ImportError as error:
+        assert interrupted(error)
+    assert not interrupted(ImportError("no module named x"))

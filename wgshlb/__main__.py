@@ -7,12 +7,27 @@ from __future__ import annotations
 import sys
 
 
+def interrupted(error: BaseException) -> bool:
+    """Whether Ctrl-C caused `error`: extension modules (numpy's) turn a KeyboardInterrupt
+    during their import into an ImportError whose cause or context it is."""
+    seen: set[int] = set()
+    current: BaseException | None = error
+    while current is not None and id(current) not in seen:
+        if isinstance(current, KeyboardInterrupt):
+            return True
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return False
+
+
 def main() -> int:
     try:
         from wgshlb.cli import main as cli_main
 
         code = cli_main()
-    except KeyboardInterrupt:
+    except BaseException as error:
+        if not interrupted(error):
+            raise
         code = 130
     # CPython marks a KeyboardInterrupt that leaves any exec()'d string (dataclasses and
     # namedtuple exec code while modules import) as unhandled, and under `python -m` then

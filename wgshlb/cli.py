@@ -11,6 +11,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from wgshlb import __version__, files
+from wgshlb.__main__ import interrupted
 from wgshlb.diagnostics import Diagnostic, DiagnosticError
 from wgshlb.glsl.assemble import AssembledShader, assemble_fragment
 from wgshlb.glsl.compile import CompilerUnavailable, IsolatedCompiler
@@ -24,8 +25,7 @@ from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
 from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
 from wgshlb.render.renderer import FrameStats, Renderer
-from wgshlb.scene.build import build_scene
-from wgshlb.scene.scene_file import load_scene
+from wgshlb.session import Session
 
 DEFAULT_SHADERS = Path("assets/shaders")
 
@@ -215,19 +215,20 @@ def cmd_render(args: argparse.Namespace) -> int:
     root = _root(args)
     _check_outputs(args)
     cache = default_cache()
-    built = build_scene(load_scene(args.scene, root), cache, root)
-    width, height = args.size or built.file.scene.size
+    session = Session.open(args.scene, cache, root)
+    width, height = args.size or session.scene.size
     with Renderer() as renderer:
         largest = renderer.device.limits["max-texture-dimension-2d"]
         if max(width, height) > largest:
             limit = f"this adapter's images are at most {largest} pixels a side"
             if args.size:
                 raise UsageError(f"--size {width} {height}: {limit}")
-            built.file.error(("size",), f"size: {width} x {height} is too large: {limit}")
-            built.file.raise_errors()
-        frame = renderer.render(built.file.scene, built.actors, width, height, args.msaa)
-        reports = (check_non_finite(renderer, built.file.scene, built.actors, built.materials,
-                                    width, height) if args.check_nan else [])
+            session.file.error(("size",), f"size: {width} x {height} is too large: {limit}")
+            session.file.raise_errors()
+        frame = renderer.render(session.scene, session.actors, width, height, args.msaa)
+        reports = (check_non_finite(renderer, session.scene, session.actors,
+                                    session.materials, width, height)
+                   if args.check_nan else [])
     write_png(args.output, frame.image)
     print(f"wrote {args.output} ({width}x{height}, msaa {args.msaa})")
     if args.float:
@@ -341,6 +342,8 @@ def _main(argv: list[str] | None) -> int:
     except KeyboardInterrupt:
         return 130
     except Exception as error:  # a bug of wgshlb's: one clear line, never a traceback
+        if interrupted(error):  # Ctrl-C during a lazy import, wrapped by the module
+            return 130
         print(f"wgshlb: internal error: {type(error).__name__}: {error}", file=sys.stderr)
         return 1
     return 0

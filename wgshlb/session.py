@@ -192,6 +192,7 @@ class Session:
     def __init__(self, built: BuiltScene, path: Path, cache: ParseCache | None = None,
                  root: Path | None = None, checker: ShaderCheck | None = None) -> None:
         self.library: Library = built.library
+        self.file = built.file  # the scene file as loaded: reports errors at its keys
         self.scene: Scene = built.file.scene
         self.materials: dict[str, Material] = built.materials
         self.actors: list[RenderActor] = built.actors
