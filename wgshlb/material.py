@@ -39,7 +39,7 @@ import numpy as np
 from wgshlb.language.expressions import Value, evaluate
 from wgshlb.language.model import Bound, Property, Reference, Shader
 from wgshlb.language.types import PropertyType
-from wgshlb.language.values import ValueRuleError, coerce
+from wgshlb.language.values import ValueRuleError, coerce, outside
 from wgshlb.layout.block import BlockLayout, fill_defaults, layout_block, member_view
 
 
@@ -65,6 +65,11 @@ def _message(error: Exception) -> str:
 
 
 ParkKey = tuple[str, PropertyType]
+
+
+def _is_outside(array: np.ndarray, low: float, high: float) -> bool:
+    """Whether any component is outside low..high, by the value rule's range test."""
+    return bool(outside(array.reshape(-1).tolist(), low, high))
 
 
 @dataclass(frozen=True)
@@ -182,7 +187,7 @@ class Material:
         if prop_range is None:
             return
         low, high = prop_range
-        if (array < low).any() or (array > high).any():
+        if _is_outside(array, low, high):
             raise MaterialValueError(prop.name, f"must be within "
                                      f"{self._describe_range(low, high)}, got {self._show(array)}")
 
@@ -212,7 +217,7 @@ class Material:
                 raise MaterialValueError(written, f"this value would leave '{prop.name}' an "
                                          f"empty range {self._describe_range(low, high)}")
             view = self._view(prop.name)
-            if (view < fitted[0]).any() or (view > fitted[1]).any():
+            if _is_outside(view, *fitted):
                 view[...] = np.clip(view, *fitted)
                 clamped[prop.name] = view.copy()
         return clamped
@@ -253,7 +258,7 @@ class Material:
         if view is None:
             view = self._view(prop.name, buffer)
         if self._fit(prop, low, high) is not None and not (
-                (view < low).any() or (view > high).any()):
+                _is_outside(view, low, high)):
             return None
         where = f"{self._describe_range(low, high)}"
         if prop.name in written:
@@ -344,7 +349,7 @@ class Material:
             if fitted is None:
                 return None
             view = self._view(name)
-            if (view < fitted[0]).any() or (view > fitted[1]).any():
+            if _is_outside(view, *fitted):
                 if name in carried:
                     dropped.append(name)
                     view[...] = np.asarray(prop.default).reshape(view.shape)

@@ -19,7 +19,7 @@ from wgshlb.language.parser import PropertyDecl, ShaderDecl
 from wgshlb.language.reserved import reserved_reason
 from wgshlb.language.rules import NO_TARGET, LanguageRules
 from wgshlb.language.types import TYPES, PropertyType, ValueType
-from wgshlb.language.values import ValueRuleError, coerce, float_number
+from wgshlb.language.values import ValueRuleError, coerce, float_number, outside
 
 # Types a method signature may use besides the property types.
 _SIGNATURE_TYPES = frozenset(
@@ -247,12 +247,12 @@ class _ShaderChecker:
 
     def check_in_range(self, decl: PropertyDecl, value: Value, prop_range: Range) -> bool:
         low, high = prop_range.min.value, prop_range.max.value
-        outside = [c for c in value.components if not low <= c <= high]
-        if outside:
+        refused = outside(value.components, low, high)
+        if refused:
             where = decl.initializer_offset if decl.initializer is not None else decl.name_offset
             self.error(
                 where,
-                f"default of '{decl.name}' ({outside[0]:g}) is outside its range "
+                f"default of '{decl.name}' ({refused[0]:g}) is outside its range "
                 f"{low:g}..{high:g}",
             )
             return False

@@ -16,6 +16,7 @@ array) given 3 components gets alpha 1.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -123,6 +124,6 @@ def float_number(value: object) -> float:
     return float(component("float", value))
 
 
-def outside(values: tuple[Component, ...], low: float, high: float) -> list[Component]:
-    """The components outside low..high."""
+def outside(values: Iterable[Component], low: float, high: float) -> list[Component]:
+    """The components outside low..high (both ends included): the range half of the rule."""
     return [c for c in values if not low <= c <= high]
