@@ -72,6 +72,8 @@ def _kind(mode: int) -> str:
         return "a block device"
     if stat.S_ISSOCK(mode):
         return "a socket"
+    if stat.S_ISLNK(mode):
+        return "a symbolic link"
     return "not a regular file"
 
 
@@ -90,16 +92,19 @@ def _too_large(limit: int) -> str:
 # --------------------------------------------------------------------------- inputs
 
 
-def read_input(path: str | os.PathLike[str], limit: int) -> bytes:
-    """The bytes of a regular file of at most `limit` bytes; raises ReadError otherwise."""
+def read_input(path: str | os.PathLike[str], limit: int, follow_links: bool = True) -> bytes:
+    """The bytes of a regular file of at most `limit` bytes; raises ReadError otherwise.
+    With `follow_links` false, a symbolic link is refused too (what a shared cache
+    folder may hold is not followed anywhere)."""
     try:
         # stat first, so a device is never even opened (opening one can have effects).
-        mode = os.stat(path).st_mode
+        mode = (os.stat(path) if follow_links else os.lstat(path)).st_mode
         if not stat.S_ISREG(mode):
             raise ReadError(path, _not_regular(mode))
         # O_NONBLOCK: should the path have become a FIFO since, the open does not wait
         # for a writer; fstat below then refuses it.
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
+        flags = os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC
+        fd = os.open(path, flags if follow_links else flags | os.O_NOFOLLOW)
     except OSError as error:
         raise ReadError(path, os_reason(error)) from None
     try:

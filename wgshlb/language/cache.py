@@ -32,7 +32,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from wgshlb import __version__
+from wgshlb import __version__, files
 from wgshlb.diagnostics import Diagnostic, SourceFile
 from wgshlb.language.library import FileResult, check_file
 from wgshlb.language.model import (
@@ -69,7 +69,6 @@ _TEMPORARY = re.compile(r"\.tmp-[A-Za-z0-9_]+\.json")
 _TEMPORARY_PREFIX = ".tmp-"
 _OURS = re.compile("|".join(p.pattern for p in (_ENTRY, _LEGACY, _TEMPORARY)))
 
-_OPEN_FLAGS = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOFOLLOW", 0)
 _UTIME_FOLLOWS = os.utime not in os.supports_follow_symlinks
 
 # The only classes an entry may name. Nothing named by an entry is imported or evaluated.
@@ -266,26 +265,6 @@ def entry_bytes(key: str, result: FileResult, source: SourceFile) -> bytes:
     return entry_header(key, payload) + payload
 
 
-def _read_regular_file(path: Path, limit: int) -> bytes | None:
-    """The file's bytes; None if it is not a regular file or larger than `limit`. Opened
-    without blocking (a FIFO) or following a symbolic link."""
-    fd = os.open(path, _OPEN_FLAGS)
-    try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode) or info.st_size > limit:
-            return None
-        chunks, size = [], 0
-        while size <= limit:
-            chunk = os.read(fd, limit + 1 - size)
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-        return None if size > limit else b"".join(chunks)
-    finally:
-        os.close(fd)
-
-
 def parse_entry(data: bytes, key: str, source: SourceFile) -> FileResult:
     """The result an entry holds, or InvalidEntry (or another error of a bad value)."""
     head, newline, payload = data.partition(b"\n")
@@ -340,10 +319,10 @@ class ParseCache:
         not a regular file, too large, damaged, another key's, of another format or
         version, or not a FileResult of the annotated types."""
         try:
-            data = _read_regular_file(entry, MAX_ENTRY_BYTES)
-            return None if data is None else parse_entry(data, key, source)
-        except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError,
-                RecursionError):
+            data = files.read_input(entry, MAX_ENTRY_BYTES, follow_links=False)
+            return parse_entry(data, key, source)
+        except (files.ReadError, OSError, ValueError, KeyError, TypeError, IndexError,
+                AttributeError, RecursionError):
             return None  # ValueError covers InvalidEntry, JSON and Unicode errors
 
     def _store(self, entry: Path, key: str, result: FileResult, source: SourceFile) -> None:
