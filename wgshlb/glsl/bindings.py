@@ -17,12 +17,33 @@ import numpy as np
 FRAME_GROUP = 0  # camera and lights, once per frame
 CAMERA_BINDING = 0
 LIGHTS_BINDING = 1
-MATERIAL_GROUP = 1  # one material's uniform block
+MATERIAL_GROUP = 1  # one material's uniform block, then its textures
 MATERIAL_BINDING = 0
 ACTORS_GROUP = 2  # per-actor records, indexed by instance
 ACTORS_BINDING = 0
 
 MAX_LIGHTS = 8  # the length of `lights.props`; only lights that are on are sent
+# WebGPU's default maxSampledTexturesPerShaderStage and maxSamplersPerShaderStage, and
+# OpenGL 4.5's minimum GL_MAX_TEXTURE_IMAGE_UNITS: what every target takes.
+MAX_MATERIAL_TEXTURES = 16
+
+
+def texture_binding(index: int) -> int:
+    """The binding of a material's texture `index` (declaration order) in the material
+    group: after the block, each texture with its sampler, since naga (so wgpu) has no
+    combined image samplers."""
+    return MATERIAL_BINDING + 1 + 2 * index
+
+
+def sampler_binding(index: int) -> int:
+    """The binding of the sampler of a material's texture `index`."""
+    return texture_binding(index) + 1
+
+
+def texture_unit(index: int) -> int:
+    """Where there are no groups (OpenGL) a texture is a combined sampler2D on a texture
+    unit: units are their own binding points, counted from 0 in declaration order."""
+    return index
 
 
 @dataclass(frozen=True)
@@ -78,14 +99,18 @@ VERTEX_ATTRIBUTES = (
     Attribute(0, "vec3", "vertexPosition", "float32x3"),
     Attribute(1, "vec3", "vertexNormal", "float32x3"),
     Attribute(2, "vec4", "vertexColor", "float32x4"),
+    Attribute(3, "vec2", "vertexTexCoord", "float32x2"),
 )
-VERTEX_DTYPE = np.dtype([("position", "<f4", 3), ("normal", "<f4", 3), ("color", "<f4", 4)])
+VERTEX_DTYPE = np.dtype([("position", "<f4", 3), ("normal", "<f4", 3), ("color", "<f4", 4),
+                         ("texcoord", "<f4", 2)])
 
 # What the vertex stage writes and the fragment stage (and method code) reads.
 VARYINGS = (
     Attribute(0, "vec3", "gPosition", ""),  # view-space position
     Attribute(1, "vec3", "gNormal", ""),  # interpolated normal, not normalized
     Attribute(2, "vec4", "gColor", ""),  # vertex color
+    # Texture coordinates, OpenGL's convention: (0, 0) is the image's bottom-left corner.
+    Attribute(3, "vec2", "gTexCoord", ""),
 )
 FRAGMENT_OUTPUT_LOCATION = 0
 

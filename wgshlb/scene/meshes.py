@@ -2,6 +2,10 @@
 
 Everything is in object space with Y up. Triangles are wound counter-clockwise when seen
 from outside (right-handed cross product ``(p1 - p0) x (p2 - p0)`` points outward).
+
+Texture coordinates follow OpenGL: (0, 0) is the image's bottom-left corner. The built-in
+meshes map the image upright and not mirrored seen from outside (u to the right, v up), so
+every triangle is counter-clockwise in (u, v) as well; each one's docstring gives its formulas.
 """
 
 from __future__ import annotations
@@ -56,17 +60,22 @@ class MeshData:
     """An indexed triangle mesh.
 
     The arrays are coerced to the documented dtypes on construction and made read-only.
+    Texture coordinates follow OpenGL: (0, 0) is the image's bottom-left corner, u grows to
+    the right of the image and v up it.
     """
 
     positions: np.ndarray  # (N, 3) float32
     normals: np.ndarray  # (N, 3) float32, unit length
+    texcoords: np.ndarray  # (N, 2) float32 (u, v)
     indices: np.ndarray  # (M,) uint32, triangle list, CCW seen from outside
     center: np.ndarray  # (3,) float64 bounding-sphere center (object space)
     radius: float  # bounding-sphere radius: every position lies within it
+    warnings: tuple[str, ...] = ()  # what loading it made up, one readable sentence each
 
     def __post_init__(self) -> None:
         positions = np.ascontiguousarray(self.positions, dtype=np.float32)
         normals = np.ascontiguousarray(self.normals, dtype=np.float32)
+        texcoords = np.ascontiguousarray(self.texcoords, dtype=np.float32)
         indices = np.ascontiguousarray(self.indices, dtype=np.uint32).reshape(-1)
         center = np.ascontiguousarray(self.center, dtype=np.float64)
         if positions.ndim != 2 or positions.shape[1] != 3:
@@ -76,6 +85,11 @@ class MeshData:
                 f"mesh normals must have the shape of the positions {positions.shape}, "
                 f"got {normals.shape}"
             )
+        if texcoords.shape != (positions.shape[0], 2):
+            raise MeshError(
+                f"mesh texture coordinates must have shape ({positions.shape[0]}, 2), "
+                f"got {texcoords.shape}"
+            )
         if indices.size % 3:
             raise MeshError(f"mesh index count must be a multiple of 3, got {indices.size}")
         if indices.size and int(indices.max()) >= positions.shape[0]:
@@ -84,13 +98,18 @@ class MeshData:
             )
         if center.shape != (3,):
             raise MeshError(f"mesh center must have shape (3,), got {center.shape}")
-        for array in (positions, normals, indices, center):
+        # A bare string would otherwise become a tuple of one-character warnings.
+        if isinstance(self.warnings, str) or not all(isinstance(w, str) for w in self.warnings):
+            raise MeshError(f"mesh warnings must be a sequence of strings, got {self.warnings!r}")
+        for array in (positions, normals, texcoords, indices, center):
             array.setflags(write=False)
         object.__setattr__(self, "positions", positions)
         object.__setattr__(self, "normals", normals)
+        object.__setattr__(self, "texcoords", texcoords)
         object.__setattr__(self, "indices", indices)
         object.__setattr__(self, "center", center)
         object.__setattr__(self, "radius", float(self.radius))
+        object.__setattr__(self, "warnings", tuple(self.warnings))
 
     @property
     def vertex_count(self) -> int:
@@ -102,6 +121,7 @@ class MeshData:
         out["position"] = self.positions
         out["normal"] = self.normals
         out["color"] = 1.0
+        out["texcoord"] = self.texcoords
         return out
 
 
@@ -125,16 +145,24 @@ def _bounding_sphere(positions: F32) -> tuple[F64, float]:
     return center, radius
 
 
-def _make(positions: F64, normals: F64, triangles: npt.ArrayLike) -> MeshData:
+def _make(
+    positions: F64,
+    normals: F64,
+    texcoords: F64,
+    triangles: npt.ArrayLike,
+    warnings: tuple[str, ...] = (),
+) -> MeshData:
     pos32 = np.asarray(positions, dtype=np.float32)
     nrm32 = _normalize(np.asarray(normals, dtype=np.float64)).astype(np.float32)
     center, radius = _bounding_sphere(pos32)
     return MeshData(
         positions=pos32,
         normals=nrm32,
+        texcoords=np.asarray(texcoords, dtype=np.float32),
         indices=np.asarray(triangles, dtype=np.uint32).reshape(-1),
         center=center,
         radius=radius,
+        warnings=warnings,
     )
 
 
@@ -190,114 +218,224 @@ def _subdivide(vertices: F64, faces: I64) -> tuple[F64, I64]:
     return np.concatenate([vertices, midpoints]), new_faces
 
 
+def _longitude_u(positions: F64) -> F64:
+    """Longitude / 2 pi in [0, 1], the longitude measured from +X toward -Z (``atan2(-z, x)``)
+    so that u grows to the right of a viewer outside the sphere with +Y up."""
+    longitude = np.mod(np.arctan2(-positions[:, 2], positions[:, 0]), 2.0 * np.pi)
+    return longitude / (2.0 * np.pi)
+
+
 def _sphere(level: int) -> MeshData:
+    """The icosphere with longitude/latitude texture coordinates.
+
+    u = longitude / 2 pi (see :func:`_longitude_u`), v = 1/2 + asin(y) / pi (1 at the north
+    pole +Y). The seam is the meridian u = 0, the half plane z = 0, x > 0. No meridian of an
+    icosphere runs along its edges, so some triangles span the seam; rather than interpolate
+    back around the sphere they get copies of their corners east of it with u + 1. Those
+    copies are the only u over 1, by at most the triangle's longitude span over 2 pi (0.011
+    at level 4): the positions must stay those of the plain icosphere, and a repeating
+    texture samples them seamlessly. Each triangle touching a pole (y = +-1, from level 1)
+    has its own copy of the pole at the mean u of its other two corners. The original
+    vertices come first, in icosphere order; the copies follow.
+    """
     vertices, faces = _icosahedron()
     for _ in range(level):
         vertices, faces = _subdivide(vertices, faces)
-    return _make(vertices, vertices, faces)
+    count = vertices.shape[0]
+    u = _longitude_u(vertices)
+    v = 0.5 + np.arcsin(np.clip(vertices[:, 1], -1.0, 1.0)) / np.pi
+    # The poles are exact: each is the midpoint of an icosahedron edge whose ends differ
+    # only in the sign of x, so x and z come out exactly 0.
+    pole = np.hypot(vertices[:, 0], vertices[:, 2]) < 1e-9
+
+    corner_pole = pole[faces]
+    corner_u = u[faces]
+    # Reductions over the corners column by column: numpy's axis=1 ones are slow on (T, 3).
+    high = np.where(corner_pole, -np.inf, corner_u).T
+    low = np.where(corner_pole, np.inf, corner_u).T
+    spread = np.maximum(np.maximum(high[0], high[1]), high[2])
+    spread -= np.minimum(np.minimum(low[0], low[1]), low[2])
+    # No triangle spans more than half a turn of longitude (none contains a pole inside),
+    # so a wider u spread means it spans the seam: its low-u corners lie just east of it.
+    shifted = (spread > 0.5)[:, None] & (corner_u < 0.5) & ~corner_pole
+    corner_u = corner_u + shifted
+    # A pole corner sits at the mean u of the triangle's other two corners.
+    others = np.where(corner_pole, 0.0, corner_u).T
+    corner_u = np.where(corner_pole, ((others[0] + others[1] + others[2]) / 2.0)[:, None], corner_u)
+
+    # Every seam vertex is also used unshifted by a triangle east of the seam, so the
+    # original keeps that u; a pole's first triangle uses the original pole vertex.
+    corners = faces.reshape(-1)
+    shifted, corner_u = shifted.reshape(-1), corner_u.reshape(-1)
+    is_pole = corner_pole.reshape(-1)
+    pole_corners = np.flatnonzero(is_pole)
+    first = pole_corners[np.unique(corners[pole_corners], return_index=True)[1]]
+    copy_pole = is_pole.copy()
+    copy_pole[first] = False
+    u[corners[first]] = corner_u[first]
+    seam_sources = np.unique(corners[shifted])
+    new_corners = corners.copy()
+    new_corners[shifted] = count + np.searchsorted(seam_sources, corners[shifted])
+    new_corners[copy_pole] = count + seam_sources.size + np.arange(int(copy_pole.sum()))
+    sources = np.concatenate([np.arange(count), seam_sources, corners[copy_pole]])
+    texcoords = np.stack(
+        [np.concatenate([u, u[seam_sources] + 1.0, corner_u[copy_pole]]), v[sources]], axis=1
+    )
+    positions = vertices[sources]
+    return _make(positions, positions, texcoords, new_corners.reshape(-1, 3))
 
 
 def _box() -> MeshData:
-    # (normal, u, v) with u x v = normal; each face spans normal + s*u + t*v.
+    """Six faces, each mapping the whole [0, 1]^2 square, upright and not mirrored seen from
+    outside: on the four sides v grows along +Y and u to the viewer's right; the top (+Y) is
+    seen from above with -Z as "up" (u = (x + 1) / 2, v = (1 - z) / 2, as the plane), the
+    bottom (-Y) from below with +Z as "up" (u = (x + 1) / 2, v = (z + 1) / 2)."""
+    # (normal, right, up) with right x up = normal; each face spans normal + s*right + t*up
+    # and maps to ((s + 1) / 2, (t + 1) / 2).
     frames = np.array(
         [
-            [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+            [[1, 0, 0], [0, 0, -1], [0, 1, 0]],
             [[-1, 0, 0], [0, 0, 1], [0, 1, 0]],
-            [[0, 1, 0], [0, 0, 1], [1, 0, 0]],
+            [[0, 1, 0], [1, 0, 0], [0, 0, -1]],
             [[0, -1, 0], [1, 0, 0], [0, 0, 1]],
             [[0, 0, 1], [1, 0, 0], [0, 1, 0]],
-            [[0, 0, -1], [0, 1, 0], [1, 0, 0]],
+            [[0, 0, -1], [-1, 0, 0], [0, 1, 0]],
         ],
         dtype=np.float64,
     )
+    # Counter-clockwise in (s, t), hence seen from outside.
     corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
-    n, u, v = frames[:, None, 0], frames[:, None, 1], frames[:, None, 2]
-    positions = n + corners[None, :, 0:1] * u + corners[None, :, 1:2] * v
+    n, right, up = frames[:, None, 0], frames[:, None, 1], frames[:, None, 2]
+    positions = n + corners[None, :, 0:1] * right + corners[None, :, 1:2] * up
     normals = np.broadcast_to(n, positions.shape)
+    texcoords = np.tile((corners + 1.0) / 2.0, (6, 1))
     base = 4 * np.arange(6)[:, None]
     triangles = base + np.array([0, 1, 2, 0, 2, 3])[None, :]
-    return _make(positions.reshape(-1, 3), normals.reshape(-1, 3), triangles)
+    return _make(positions.reshape(-1, 3), normals.reshape(-1, 3), texcoords, triangles)
 
 
 def _plane() -> MeshData:
+    """The square -1..1 in XZ facing +Y, u = (x + 1) / 2, v = (1 - z) / 2: seen from above with
+    -Z as the screen's up, the image is upright and not mirrored."""
     # Corners walk +Z then +X; (+Z) x (+X) = +Y, so both triangles face up.
     positions = np.array([[-1, 0, -1], [-1, 0, 1], [1, 0, 1], [1, 0, -1]], dtype=np.float64)
     normals = np.tile([0.0, 1.0, 0.0], (4, 1))
-    return _make(positions, normals, [0, 1, 2, 0, 2, 3])
+    texcoords = np.stack([(positions[:, 0] + 1.0) / 2.0, (1.0 - positions[:, 2]) / 2.0], axis=1)
+    return _make(positions, normals, texcoords, [0, 1, 2, 0, 2, 3])
 
 
 def _ring(segments: int, offset: float = 0.0) -> tuple[F64, F64]:
+    """cos and sin of the longitudes 2 pi (k + offset) / segments, k = 0..segments-1."""
     angle = 2.0 * np.pi * (np.arange(segments) + offset) / segments
     return np.cos(angle), np.sin(angle)
 
 
-def _cap(segments: int, y: float, up: bool, first: int) -> tuple[F64, F64, I64]:
-    """A flat disc of radius 1 at height ``y``: center vertex, then the rim."""
+def _seam_ring(segments: int) -> tuple[F64, F64, F64]:
+    """cos, sin and u = k / segments of the columns k = 0..segments around a surface of
+    revolution; the last column repeats the first exactly (the seam, u = 0 and u = 1)."""
     c, s = _ring(segments)
-    rim = np.stack([c, np.full(segments, y), s], axis=1)
+    return np.append(c, c[0]), np.append(s, s[0]), np.arange(segments + 1) / segments
+
+
+def _radial(c: F64, s: F64) -> F64:
+    """Horizontal unit vectors at longitude atan2(-z, x): increasing longitude turns from +X
+    toward -Z, which is to the right of a viewer outside with +Y up (as on the sphere)."""
+    return np.stack([c, np.zeros_like(c), -s], axis=1)
+
+
+def _cap(segments: int, y: float, up: bool, first: int) -> tuple[F64, F64, F64, I64]:
+    """A flat disc of radius 1 at height ``y``: center vertex, then the rim.
+
+    Planar texture coordinates, not mirrored seen from outside: u = (x + 1) / 2 and
+    v = (1 - z) / 2 on a top cap (seen from above, -Z up), v = (z + 1) / 2 on a bottom one.
+    """
+    rim = _radial(*_ring(segments)) + [0.0, y, 0.0]
     positions = np.concatenate([[[0.0, y, 0.0]], rim])
     normals = np.tile([0.0, 1.0 if up else -1.0, 0.0], (segments + 1, 1))
+    z_sign = -1.0 if up else 1.0
+    texcoords = np.stack(
+        [(positions[:, 0] + 1.0) / 2.0, (1.0 + z_sign * positions[:, 2]) / 2.0], axis=1
+    )
     i = np.arange(segments)
     j = (i + 1) % segments
     center = np.full(segments, first)
+    # The rim turns counter-clockwise seen from above.
     if up:
-        triangles = np.stack([center, first + 1 + j, first + 1 + i], axis=1)
-    else:
         triangles = np.stack([center, first + 1 + i, first + 1 + j], axis=1)
-    return positions, normals, triangles
+    else:
+        triangles = np.stack([center, first + 1 + j, first + 1 + i], axis=1)
+    return positions, normals, texcoords, triangles
 
 
 def _cylinder(segments: int) -> MeshData:
+    """Side: u = longitude / 2 pi (the columns at u = 0 and u = 1 both on the seam),
+    v = (y + 1) / 2; planar caps (see :func:`_cap`)."""
     n = segments
-    c, s = _ring(n)
-    zeros = np.zeros(n)
-    radial = np.stack([c, zeros, s], axis=1)
-    bottom = np.stack([c, -np.ones(n), s], axis=1)
-    top = np.stack([c, np.ones(n), s], axis=1)
-    i = np.arange(n)
-    j = (i + 1) % n
-    side = np.concatenate([np.stack([i, n + i, j], axis=1), np.stack([j, n + i, n + j], axis=1)])
-    top_pos, top_nrm, top_tri = _cap(n, 1.0, True, 2 * n)
-    bot_pos, bot_nrm, bot_tri = _cap(n, -1.0, False, 3 * n + 1)
+    c, s, u = _seam_ring(n)
+    radial = _radial(c, s)
+    bottom = radial - [0.0, 1.0, 0.0]
+    top = radial + [0.0, 1.0, 0.0]
+    side_uv = np.concatenate(
+        [np.stack([u, np.zeros(n + 1)], axis=1), np.stack([u, np.ones(n + 1)], axis=1)]
+    )
+    # Quads counter-clockwise in (u, v), which runs right and up seen from outside.
+    k = np.arange(n)
+    b0, b1, t0, t1 = k, k + 1, n + 1 + k, n + 2 + k
+    side = np.concatenate([np.stack([b0, b1, t1], axis=1), np.stack([b0, t1, t0], axis=1)])
+    top_pos, top_nrm, top_uv, top_tri = _cap(n, 1.0, True, 2 * (n + 1))
+    bot_pos, bot_nrm, bot_uv, bot_tri = _cap(n, -1.0, False, 3 * (n + 1))
     positions = np.concatenate([bottom, top, top_pos, bot_pos])
     normals = np.concatenate([radial, radial, top_nrm, bot_nrm])
-    return _make(positions, normals, np.concatenate([side, top_tri, bot_tri]))
+    texcoords = np.concatenate([side_uv, top_uv, bot_uv])
+    return _make(positions, normals, texcoords, np.concatenate([side, top_tri, bot_tri]))
 
 
 def _cone(segments: int) -> MeshData:
-    # Height 2, base radius 1: the side normal is (2 cos, 1, 2 sin) / sqrt(5).
+    """Side: u = longitude / 2 pi (the columns at u = 0 and u = 1 both on the seam),
+    v = (y + 1) / 2, with the apex vertex of each segment at its middle u; a planar bottom cap
+    (see :func:`_cap`)."""
+    # Height 2, base radius 1: the side normal is (2 radial + Y) / sqrt(5).
     n = segments
-    c, s = _ring(n)
-    base = np.stack([c, -np.ones(n), s], axis=1)
-    base_normals = np.stack([2.0 * c, np.ones(n), 2.0 * s], axis=1)
-    mc, ms = _ring(n, 0.5)
+    c, s, u = _seam_ring(n)
+    radial = _radial(c, s)
+    base = radial - [0.0, 1.0, 0.0]
+    base_normals = 2.0 * radial + [0.0, 1.0, 0.0]
     apex = np.tile([0.0, 1.0, 0.0], (n, 1))
-    apex_normals = np.stack([2.0 * mc, np.ones(n), 2.0 * ms], axis=1)
-    i = np.arange(n)
-    j = (i + 1) % n
-    side = np.stack([i, n + i, j], axis=1)
-    cap_pos, cap_nrm, cap_tri = _cap(n, -1.0, False, 2 * n)
+    apex_normals = 2.0 * _radial(*_ring(n, 0.5)) + [0.0, 1.0, 0.0]
+    side_uv = np.concatenate(
+        [np.stack([u, np.zeros(n + 1)], axis=1), np.stack([u[:n] + 0.5 / n, np.ones(n)], axis=1)]
+    )
+    k = np.arange(n)
+    side = np.stack([k, k + 1, n + 1 + k], axis=1)  # counter-clockwise in (u, v)
+    cap_pos, cap_nrm, cap_uv, cap_tri = _cap(n, -1.0, False, 2 * n + 1)
     positions = np.concatenate([base, apex, cap_pos])
     normals = np.concatenate([base_normals, apex_normals, cap_nrm])
-    return _make(positions, normals, np.concatenate([side, cap_tri]))
+    texcoords = np.concatenate([side_uv, cap_uv])
+    return _make(positions, normals, texcoords, np.concatenate([side, cap_tri]))
 
 
 def _torus(segments: int) -> MeshData:
+    """u = longitude / 2 pi around the major circle, v = angle / 2 pi around the minor circle
+    from the outer equator over the top (v = 1/4) to the inner equator (v = 1/2); an
+    (n + 1) x (m + 1) grid whose last row and column repeat the first (the seams)."""
     n, m = segments, max(8, segments // 2)
-    cu, su = _ring(n)
-    cv, sv = _ring(m)
-    radial = np.stack([cu, np.zeros(n), su], axis=1)[:, None, :]  # (n, 1, 3)
+    cu, su, u = _seam_ring(n)
+    cv, sv, v = _seam_ring(m)
+    radial = _radial(cu, su)[:, None, :]  # (n + 1, 1, 3)
     up = np.array([0.0, 1.0, 0.0])
-    normals = cv[None, :, None] * radial + sv[None, :, None] * up  # (n, m, 3)
+    normals = cv[None, :, None] * radial + sv[None, :, None] * up  # (n + 1, m + 1, 3)
     positions = TORUS_MAJOR_RADIUS * radial + TORUS_MINOR_RADIUS * normals
+    texcoords = np.stack(np.broadcast_arrays(u[:, None], v[None, :]), axis=-1)
     i = np.arange(n)[:, None]
     j = np.arange(m)[None, :]
-    a = i * m + j
-    b = ((i + 1) % n) * m + j
-    c = ((i + 1) % n) * m + (j + 1) % m
-    d = i * m + (j + 1) % m
-    triangles = np.stack([a, d, c, a, c, b], axis=-1)
-    return _make(positions.reshape(-1, 3), normals.reshape(-1, 3), triangles)
+    a = i * (m + 1) + j
+    b = a + (m + 1)
+    # Counter-clockwise in (u, v): on the outer equator u runs right and v up, seen from
+    # outside.
+    triangles = np.stack([a, b, b + 1, a, b + 1, a + 1], axis=-1)
+    return _make(
+        positions.reshape(-1, 3), normals.reshape(-1, 3), texcoords.reshape(-1, 2), triangles
+    )
 
 
 def _check_tessellation(kind: str, tessellation: int | None) -> int | None:
@@ -388,8 +526,17 @@ def _decode(data: bytes) -> str:
         return data.decode("latin-1")
 
 
-def _trimesh_parts(trimesh: ModuleType, text: str) -> list[tuple[F64, I64, F64 | None]]:
-    """Parse OBJ text with trimesh: (positions, faces, file normals or None) per part."""
+#: One object of an OBJ file: positions, faces, the file's normals, its texture coordinates.
+_Part = tuple[F64, I64, F64 | None, F64 | None]
+
+
+def _trimesh_parts(trimesh: ModuleType, text: str) -> list[_Part]:
+    """Parse OBJ text with trimesh: (positions, faces, file normals or None, file texture
+    coordinates or None) per part.
+
+    With ``process=False`` trimesh already splits a vertex whose faces give it different
+    texture coordinates (or normals), so both are per vertex here.
+    """
     loaded = trimesh.load(
         io.BytesIO(text.encode("utf-8")),
         file_type="obj",
@@ -398,7 +545,7 @@ def _trimesh_parts(trimesh: ModuleType, text: str) -> list[tuple[F64, I64, F64 |
     )
     # `trimesh.load(..., force="mesh")` would concatenate via copies that drop the vertex
     # normals read from the file, so walk the scene (or the single mesh) ourselves.
-    parts: list[tuple[F64, I64, F64 | None]] = []
+    parts: list[_Part] = []
     if isinstance(loaded, trimesh.Trimesh):
         items = [(np.eye(4), loaded)]
     elif isinstance(loaded, trimesh.Scene):
@@ -424,7 +571,13 @@ def _trimesh_parts(trimesh: ModuleType, text: str) -> list[tuple[F64, I64, F64 |
                 file_normals = file_normals @ np.linalg.inv(transform[:3, :3])
         if file_normals is not None and file_normals.shape != positions.shape:
             file_normals = None
-        parts.append((positions, faces, file_normals))
+        # trimesh keeps `vt` only when every face of the part refers to one (it drops them
+        # all otherwise), and `uv` is missing or None without them.
+        uv = getattr(mesh.visual, "uv", None)
+        file_uv = None if uv is None else np.array(uv, dtype=np.float64)
+        if file_uv is not None and file_uv.shape != (positions.shape[0], 2):
+            file_uv = None
+        parts.append((positions, faces, file_normals, file_uv))
     return parts
 
 
@@ -432,9 +585,11 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
     """Load a Wavefront OBJ file (all its objects merged) as one triangle mesh.
 
     Polygons are triangulated, vertex normals from the file are used where present (and
-    normalized), otherwise smooth angle-weighted normals are computed. Vertices that no face
-    uses are dropped. Raises :class:`MeshError` for a missing, unreadable or empty file, one
-    that is not a regular file, or one over ``files.OBJ_LIMIT`` bytes.
+    normalized), otherwise smooth angle-weighted normals are computed. Texture coordinates
+    (``vt``) are kept as the file gives them; faces without them get (0, 0), and a warning
+    in :attr:`MeshData.warnings` says so. Vertices that no face uses are dropped.
+    Raises :class:`MeshError` for a missing, unreadable or empty file, one that is not a
+    regular file, or one over ``files.OBJ_LIMIT`` bytes.
     """
     path = Path(path)
 
@@ -462,9 +617,11 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
 
     positions_list: list[F64] = []
     normals_list: list[F64] = []
+    texcoords_list: list[F64] = []
     faces_list: list[I64] = []
     offset = 0
-    for positions, faces, file_normals in parts:
+    untextured = 0  # triangles in parts without texture coordinates
+    for positions, faces, file_normals, file_uv in parts:
         computed = _smooth_normals(positions, faces)
         if file_normals is None:
             normals = computed
@@ -473,12 +630,17 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
                 np.linalg.norm(file_normals, axis=1) > 1e-12
             )
             normals = np.where(usable[:, None], file_normals, computed)
+        if file_uv is None:
+            file_uv = np.zeros((positions.shape[0], 2))
+            untextured += faces.shape[0]
         positions_list.append(positions)
         normals_list.append(normals)
+        texcoords_list.append(file_uv)
         faces_list.append(faces + offset)
         offset += positions.shape[0]
     positions = np.concatenate(positions_list)
     normals = np.concatenate(normals_list)
+    texcoords = np.concatenate(texcoords_list)
     faces = np.concatenate(faces_list)
 
     if faces.min() < 0 or faces.max() >= positions.shape[0]:
@@ -487,13 +649,29 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
         raise fail("it has non-finite vertex positions")
     if np.abs(positions).max() > np.finfo(np.float32).max:
         raise fail("its vertex positions do not fit in float32")
+    if not np.isfinite(texcoords).all():
+        raise fail("it has non-finite texture coordinates")
+    if np.abs(texcoords).max() > np.finfo(np.float32).max:
+        raise fail("its texture coordinates do not fit in float32")
+
+    warnings: tuple[str, ...] = ()
+    if untextured and not re.search(r"^\s*vt\s", text, re.MULTILINE):
+        warnings = (f"OBJ file {path} has no texture coordinates (vt); they are all 0",)
+    elif untextured:
+        # trimesh reads the `vt` of a group of faces (those of one `usemtl` material, all
+        # of them in a file without) only if every face refers to existing ones.
+        warnings = (
+            f"OBJ file {path} has no usable texture coordinates (vt) on {untextured} of its "
+            f"{faces.shape[0]} triangles, as a group of faces gets them only if each of its "
+            "faces refers to existing ones; they are 0 there",
+        )
 
     # Drop vertices that no face uses.
     used, remap = np.unique(faces.reshape(-1), return_inverse=True)
-    positions, normals = positions[used], normals[used]
+    positions, normals, texcoords = positions[used], normals[used], texcoords[used]
     faces = remap.reshape(-1, 3)
 
     normals = _normalize(normals)
     # A vertex touched only by degenerate triangles has no direction; give it +Y.
     normals[np.linalg.norm(normals, axis=1) == 0.0] = (0.0, 1.0, 0.0)
-    return _make(positions, normals, faces)
+    return _make(positions, normals, texcoords, faces, warnings)

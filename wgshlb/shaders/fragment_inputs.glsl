@@ -1,4 +1,4 @@
-// Interpolated from the vertex stage, in view space.
+// Interpolated from the vertex stage (positions and normals in view space).
 $varyings_in
 
 layout(location = $fragment_output_location) out vec4 fragColor;

@@ -25,5 +25,6 @@ void main() {
     gPosition = P.xyz;
     gNormal = mat3(actor.normalMatrix) * vertexNormal;
     gColor = vertexColor;
+    gTexCoord = vertexTexCoord;
     gl_Position = camera.projectionMatrix * P;
 }
