@@ -24,6 +24,7 @@ MIB = 1024 * 1024
 SHLB_LIMIT = 64 * MIB  # one .shlb source file
 SCENE_LIMIT = 64 * MIB  # one scene TOML file
 OBJ_LIMIT = 512 * MIB  # one Wavefront OBJ mesh
+IMAGE_LIMIT = 256 * MIB  # one texture image file (PNG, JPEG, ...)
 SCAN_LIMIT = 10_000  # folder entries visited when scanning a folder for .shlb files
 
 SHLB_SUFFIX = ".shlb"

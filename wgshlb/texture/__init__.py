@@ -1,0 +1,1 @@
+"""Texture images: decoding files, solid colors and arrays to RGBA8, and mip chains."""
