@@ -41,12 +41,13 @@ def test_unchanged_files_hit_and_changed_files_miss(tmp_path: Path) -> None:
     shaders = tmp_path / "shaders"
     shutil.copytree(ROOT / "assets/shaders", shaders)
     (shaders / "broken.shlb").write_text("Shader Broken { Property { vec5 v } }\n")
+    count = len(list(shaders.glob("*.shlb")))
     cache = ParseCache(tmp_path / "cache")
     first = load_library([shaders], cache)
-    assert (cache.hits, cache.misses) == (0, 4)
+    assert (cache.hits, cache.misses) == (0, count)
     cached = ParseCache(tmp_path / "cache")
     second = load_library([shaders], cached)
-    assert (cached.hits, cached.misses) == (4, 0)
+    assert (cached.hits, cached.misses) == (count, 0)
     assert [d.format() for d in second.diagnostics] == [d.format() for d in first.diagnostics]
     for name, shader in first.shaders.items():
         again = second.shaders[name]
@@ -57,7 +58,7 @@ def test_unchanged_files_hit_and_changed_files_miss(tmp_path: Path) -> None:
     toon.write_text(toon.read_text().replace("{0.5}", "{0.25}"))
     changed = ParseCache(tmp_path / "cache")
     third = load_library([shaders], changed)
-    assert (changed.hits, changed.misses) == (3, 1)
+    assert (changed.hits, changed.misses) == (count - 1, 1)
     assert third.shaders["Toon"].property("partialIntensity").default == (0.25,)
 
 
@@ -79,7 +80,9 @@ def test_check_reports_hits_and_misses(tmp_path: Path) -> None:
                                 capture_output=True, text=True, timeout=120, env=env)
         assert result.returncode == 0, result.stderr
         lines.append(result.stdout.splitlines()[-1])
-    assert lines == ["parse cache: 0 hit(s), 3 miss(es)", "parse cache: 3 hit(s), 0 miss(es)"]
+    count = len(list((ROOT / "assets/shaders").glob("*.shlb")))
+    assert lines == [f"parse cache: 0 hit(s), {count} miss(es)",
+                     f"parse cache: {count} hit(s), 0 miss(es)"]
 
 
 # --- the entry format: JSON, no source text, and exactly what a fresh check gives ---
@@ -359,7 +362,7 @@ def test_a_planted_pickle_does_not_run(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-m", "wgshlb.cli", "check"], cwd=ROOT,
                             capture_output=True, text=True, timeout=120, env=env)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.splitlines()[-1] == "parse cache: 0 hit(s), 3 miss(es)"
+    assert result.stdout.splitlines()[-1] == "parse cache: 0 hit(s), 4 miss(es)"
     assert not marker.exists()
     for entry in entries:  # the planted files were the ones looked at: replaced, or removed
         assert entry.read_bytes().startswith(b'{"format":"wgshlb-parse-cache"')

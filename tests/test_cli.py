@@ -22,7 +22,7 @@ def wgshlb(*args: str) -> subprocess.CompletedProcess[str]:
 def test_check_default_library_is_valid() -> None:
     result = wgshlb("check")
     assert result.returncode == 0, result.stderr
-    assert "3 shader(s): 0 error(s)" in result.stdout
+    assert "4 shader(s): 0 error(s)" in result.stdout
 
 
 def test_check_reports_errors_with_exit_1(tmp_path: Path) -> None:

@@ -53,6 +53,8 @@ TOKENS = [
     "color MainShader() { return vec4(1.0); }",
     "Shader T { Method { color MainShader() { return vec4(1.0); } } }",
     "float f {1} (0, f)", "float g {g}", "int i {1 / 0}", "float h {1 % 2.0}",
+    "sampler2D", "sampler2D t", '"a.png"', '""', '"', '"\n"', 'sampler2D t {"x.png"}',
+    "sampler2D t {rgba(1, 1, 1, 1)}", "sampler2D t[2]",
 ]
 # GLSL edits inside a method body: the file still parses, so naga gets to report errors.
 BODY_TOKENS = [
@@ -61,7 +63,10 @@ BODY_TOKENS = [
     "int i = 1.5;", "float", "out", "lights.props[99].color", "undefined_fn(1);", "#define X",
     "\n", "return vec4(1.0);", "gPosition.xyzw;", "vec4 v = vec3(1.0);", "bool b = 1;",
     "lightVector(0, gPosition, gPosition, gPosition.x);", "camera.viewMatrix *", "é",
-    "float color = 1.0;", "MainShader();",
+    "float color = 1.0;", "MainShader();", "texture(material.albedoMap, gTexCoord)",
+    "material.albedoMap", "textureLod(material.albedoMap, gTexCoord, 99.0);",
+    "textureSize(material.albedoMap, -1)", "texelFetch(material.albedoMap, ivec2(-5), 0)",
+    "texture(", "gTexCoord",
 ]
 COMMENT = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
 

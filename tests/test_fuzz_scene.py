@@ -13,6 +13,7 @@ from pathlib import Path
 import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from PIL import Image as PilImage
 
 from wgshlb.diagnostics import DiagnosticError, SourceFile
 from wgshlb.scene.build import build_scene
@@ -40,23 +41,28 @@ ALL_TYPES = """Shader AllTypes
         mat4 m4
         float w[3]
         color cs[2]
+        sampler2D t
+        sampler2D tf {"img.png"}
     }
     Method { color MainShader() { return vec4(material.f); } }
 }
 """
 EXTRA_KEYS = ["f", "g", "i", "u", "b", "v2", "i3", "u4", "c", "m2", "m3", "m4", "w", "cs",
-              "nothing", "shader"]
+              "t", "tf", "nothing", "shader"]
 
 scalars = st.one_of(
     st.integers(-(2**63), 2**63 - 1), st.sampled_from([0, 1, -1, 2**31, 2**32 + 5, 3]),
     st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([1e39, -1e300, 0.5]),
     st.booleans(), st.text(max_size=8), st.sampled_from(["sphere", "Phong", "../shaders",
-                                                         "/", "x.obj", "spot", "linear"]),
+                                                         "/", "x.obj", "spot", "linear",
+                                                         "img.png", "nearest", "mirror",
+                                                         "all.shlb"]),
     st.just(datetime.date(2026, 12, 16)),
 )
 values = st.recursive(scalars, lambda inner: st.one_of(
-    st.lists(inner, max_size=5), st.dictionaries(st.sampled_from(["a", "file", "x"]), inner,
-                                                 max_size=2)), max_leaves=12)
+    st.lists(inner, max_size=5),
+    st.dictionaries(st.sampled_from(["a", "file", "x", "filter", "wrap", "srgb", "mipmaps"]),
+                    inner, max_size=3)), max_leaves=12)
 
 
 def key_paths(data: dict, prefix: tuple = ()) -> list[tuple]:
@@ -101,9 +107,12 @@ def fuzzed_scenes(draw: st.DrawFn, shaders: Path) -> str:
 
 
 def all_types_folder(tmp_path: Path) -> Path:
+    """The AllTypes shader, and an image beside it and beside the fuzzed scene."""
     folder = tmp_path / "all"
     folder.mkdir(exist_ok=True)
     (folder / "all.shlb").write_text(ALL_TYPES)
+    for place in (folder, tmp_path):
+        PilImage.new("RGB", (2, 2), (255, 0, 0)).save(place / "img.png")
     return folder
 
 
@@ -124,13 +133,14 @@ def check_scene_text(text: str, path: str) -> None:
 
 
 def test_the_all_types_shader_is_valid(tmp_path: Path) -> None:
-    (tmp_path / "all.shlb").write_text(ALL_TYPES)
-    text = tomli_w.dumps({"shaders": [str(tmp_path)],
+    folder = all_types_folder(tmp_path)
+    text = tomli_w.dumps({"shaders": [str(folder)],
                           "materials": {"all": {"shader": "AllTypes", "f": 0.25,
                                                 "cs": [[1, 0, 0], [0, 1, 0]]}},
                           "actors": [{"mesh": "sphere", "material": "all"}]})
     built = build_scene(parse_scene(SourceFile("ok.toml", text)))
     assert built.materials["all"]["cs"].tolist() == [[1, 0, 0, 1], [0, 1, 0, 1]]
+    assert built.materials["all"]["tf"].path == (folder / "img.png").resolve()
 
 
 @settings(max_examples=600, deadline=None,

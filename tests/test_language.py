@@ -229,7 +229,7 @@ def test_diagnostic_format_has_source_line_and_caret() -> None:
     assert diagnostics[0].format().splitlines() == [
         "shaders/a.shlb:3:5: error: unknown type 'vec5'; property types are float, int, "
         "uint, bool, vec2, vec3, vec4, ivec2, ivec3, ivec4, uvec2, uvec3, uvec4, color, "
-        "mat2, mat3, mat4",
+        "mat2, mat3, mat4, sampler2D",
         "        vec5 v",
         "        ^",
     ]

@@ -25,6 +25,7 @@ from wgshlb.render.renderer import Renderer
 from wgshlb.scene.build import build_scene
 from wgshlb.scene.scene_file import load_scene
 from wgshlb.session import Session, SessionError
+from wgshlb.texture.texture import Texture
 
 SHADERS = ROOT / "assets/shaders"
 MAIN = "Method { color MainShader() { return material.c; } }"
@@ -503,7 +504,9 @@ def snapshot(session: Session) -> tuple:
     return (
         copy.deepcopy(session.scene),
         [(name, id(m), id(m.shader), m.tobytes(), sorted(
-            (n, t.shlb, v.tobytes()) for (n, t), v in m.parked.items()))
+            (n, t.shlb, v.key if isinstance(v, Texture) else v.tobytes())
+            for (n, t), v in m.parked.items()),
+          [(n, texture.key) for n, texture in m.textures.items()])
          for name, m in session.materials.items()],
         [(id(a), a.name, id(a.material), a.mesh_key, a.position, a.rotation, a.scale, a.visible)
          for a in session.actors],

@@ -1,4 +1,5 @@
-"""The shipped shaders (Phong, OrenNayar, Toon) under extreme but legal inputs.
+"""The shipped shaders (Phong, OrenNayar, Toon, TexturedPhong with its brick map) under
+extreme but legal inputs.
 
 Every frame's float output must be finite everywhere (no NaN or Inf) and inside [0, 1] (the
 shaders clamp with ``min(color, 1)`` and nothing is negative). Where a case knows more, it
@@ -29,7 +30,7 @@ from wgshlb.scene.meshes import MeshData, builtin_mesh
 from wgshlb.scene.model import Camera, Light, Scene
 
 ROOT = Path(__file__).resolve().parent.parent
-SHADERS = ["Phong", "OrenNayar", "Toon"]
+SHADERS = ["Phong", "OrenNayar", "Toon", "TexturedPhong"]
 SIZE = 65  # odd: the center pixel's center is exactly on the view axis
 LEVEL = 3  # icosphere subdivision: 1,280 triangles; (0, 0, 1) is a vertex from level 1 on
 REFERENCE_LEVEL = 5  # 20,480 triangles: interpolated normals close to the analytic sphere's
@@ -45,6 +46,8 @@ DARK: dict[str, dict[str, tuple[float, ...] | float]] = {
     "Phong": {"Diffuse": (0.0, 0.0, 0.0, 0.0), "Spot": (0.0, 0.0, 0.0, 0.0)},
     "OrenNayar": {"albedo": 0.0},
     "Toon": {"partialIntensity": 0.0, "fullIntensity": 0.0},
+    # A black tint makes the sampled albedo black, keeping the map's alpha (1).
+    "TexturedPhong": {"Tint": (0.0, 0.0, 0.0, 1.0), "Spot": (0.0, 0.0, 0.0, 0.0)},
 }
 
 
@@ -72,10 +75,10 @@ def table() -> Iterator[None]:
     if not ROWS:
         return
     width = max(len(row.case) for row in ROWS)
-    lines = [f"\n{'case':<{width}}  {'shader':<9}  {'finite values':>13}  {'drawn':>5}  "
+    lines = [f"\n{'case':<{width}}  {'shader':<13}  {'finite values':>13}  {'drawn':>5}  "
              f"{'RGB min':>8}  {'RGB max':>8}  note"]
     for row in ROWS:
-        lines.append(f"{row.case:<{width}}  {row.shader:<9}  {row.finite:>6}/{row.total:<6}  "
+        lines.append(f"{row.case:<{width}}  {row.shader:<13}  {row.finite:>6}/{row.total:<6}  "
                      f"{row.drawn:>5}  {row.low:>8.3g}  {row.high:>8.3g}  {row.note}")
     print("\n".join(lines))
 
@@ -138,7 +141,7 @@ def dark_value(shader: str, made: Material, ambient: tuple[float, ...] = AMBIENT
     light = np.asarray(ambient, dtype=np.float32)
     if shader == "Phong":
         return np.minimum(light * made["Ambient"].astype(np.float32), np.float32(1.0))
-    if shader == "OrenNayar":
+    if shader in ("OrenNayar", "TexturedPhong"):
         return np.array([0.0, 0.0, 0.0, 1.0], dtype=np.float32)
     base = made["Base"].astype(np.float32)
     return np.append(np.minimum(light[:3] * base[:3], np.float32(1.0)), base[3])
@@ -380,10 +383,15 @@ def test_infinite_range_at_tiny_distances(renderer: Renderer, library: Library,
 # --------------------------------------------------------------------------- degenerate meshes
 
 
+def corner_uv(positions: np.ndarray) -> np.ndarray:
+    """Texture coordinates of a quad in the XY plane from -1 to 1: x and y mapped to 0..1."""
+    return (positions[:, :2] + 1.0) / 2.0
+
+
 def zero_normal_sphere() -> MeshData:
     mesh = builtin_mesh("sphere", LEVEL)
-    return MeshData(mesh.positions, np.zeros_like(mesh.normals), mesh.indices, mesh.center,
-                    mesh.radius)
+    return MeshData(mesh.positions, np.zeros_like(mesh.normals), mesh.texcoords, mesh.indices,
+                    mesh.center, mesh.radius)
 
 
 def collapsed_mesh() -> MeshData:
@@ -408,7 +416,8 @@ def collapsed_mesh() -> MeshData:
         8, 8, 8,           # all three identical
         4, 5, 5,
     ], dtype=np.uint32)
-    return MeshData(positions, normals, indices, np.zeros(3), math.sqrt(2.0))
+    return MeshData(positions, normals, corner_uv(positions), indices, np.zeros(3),
+                    math.sqrt(2.0))
 
 
 def cancelling_mesh() -> MeshData:
@@ -416,7 +425,8 @@ def cancelling_mesh() -> MeshData:
     through zero on the center column (exactly, on the 65-pixel parallel view)."""
     positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float32)
     normals = np.array([[0, 0, 1], [0, 0, -1], [0, 0, -1], [0, 0, 1]], dtype=np.float32)
-    return MeshData(positions, normals, [0, 1, 2, 0, 2, 3], np.zeros(3), math.sqrt(2.0))
+    return MeshData(positions, normals, corner_uv(positions), [0, 1, 2, 0, 2, 3], np.zeros(3),
+                    math.sqrt(2.0))
 
 
 DEGENERATE = {"zero normals": zero_normal_sphere, "collapsed triangles": collapsed_mesh,
@@ -448,6 +458,8 @@ def test_degenerate_meshes(renderer: Renderer, library: Library, mesh_name: str,
     # everywhere in a parallel view (on the center column the cancelling normals sum to
     # exactly zero). So every pixel shows what a quad facing the eye shows.
     made = material(library, shader)
+    for name in made.textures:  # one texel: what varies over the mesh is only its normals
+        made[name] = np.full((1, 1, 4), 200, np.uint8)
     dim = [replace(HEAD_ON, color=(0.3, 0.3, 0.3, 1.0))]  # Phong stays below 1
     facing = RenderActor("facing", facing_quad(), "stress:facing quad", made)
     expected = render(renderer, scene(dim, FLAT), [facing])[SIZE // 2, SIZE // 2]
@@ -463,7 +475,8 @@ def facing_quad() -> MeshData:
     """A 2x2 quad in the XY plane facing +Z."""
     positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float32)
     normals = np.tile(np.float32([0, 0, 1]), (4, 1))
-    return MeshData(positions, normals, [0, 1, 2, 0, 2, 3], np.zeros(3), math.sqrt(2.0))
+    return MeshData(positions, normals, corner_uv(positions), [0, 1, 2, 0, 2, 3], np.zeros(3),
+                    math.sqrt(2.0))
 
 
 def cupped_quad() -> MeshData:
@@ -471,7 +484,8 @@ def cupped_quad() -> MeshData:
     interpolate exactly so): a light at the center lights every other point of it."""
     positions = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=np.float32)
     normals = np.array([[1, 1, 1], [-1, 1, 1], [-1, -1, 1], [1, -1, 1]]) / math.sqrt(3.0)
-    return MeshData(positions, normals, [0, 1, 2, 0, 2, 3], np.zeros(3), math.sqrt(2.0))
+    return MeshData(positions, normals, corner_uv(positions), [0, 1, 2, 0, 2, 3], np.zeros(3),
+                    math.sqrt(2.0))
 
 
 @pytest.mark.parametrize("shader", SHADERS)

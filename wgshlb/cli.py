@@ -20,12 +20,13 @@ from wgshlb.glsl.targets import DEFAULT_TARGET, TARGETS, VULKAN, Target
 from wgshlb.gpu.device import NoAdapterError
 from wgshlb.language.cache import default_cache
 from wgshlb.language.library import load_library, parse_source, read_source
-from wgshlb.language.model import Shader
+from wgshlb.language.model import Shader, TextureProperty
 from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
 from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
 from wgshlb.render.renderer import FrameStats, Renderer
 from wgshlb.session import Session
+from wgshlb.texture.texture import default_problems
 
 DEFAULT_SHADERS = Path("assets/shaders")
 
@@ -57,6 +58,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     cache = default_cache()
     library = load_library(args.paths or [DEFAULT_SHADERS], cache, target.language_rules)
     diagnostics = list(library.diagnostics)
+    for shader in library.shaders.values():  # the default images: readable, not too large
+        diagnostics += default_problems(shader)
     stages = _assembled(list(library.shaders.values()), target, diagnostics)
     if stages and target is VULKAN:
         with IsolatedCompiler() as compiler:
@@ -107,8 +110,25 @@ def _range_json(member: MemberLayout) -> list[float | str] | None:
     return None if prop_range is None else [prop_range.min.as_json(), prop_range.max.as_json()]
 
 
-def _layout_json(shader: Shader, layout: BlockLayout) -> dict:
-    return {
+def _texture_default(prop: TextureProperty) -> str | list[float]:
+    return prop.file if prop.file is not None else list(prop.color)
+
+
+def _textures_json(shader: Shader, target: Target) -> list[dict]:
+    """The texture bindings, beside the block: no offsets, they are not in it."""
+    rows = []
+    for index, prop in enumerate(shader.textures):
+        slots = target.dialect.texture_slots(index)
+        rows.append({"name": prop.name, "type": prop.type.shlb, "group": slots.group,
+                     "binding": slots.binding, "sampler_binding": slots.sampler_binding,
+                     "default": _texture_default(prop)})
+    return rows
+
+
+def _layout_json(shader: Shader, layout: BlockLayout, target: Target) -> dict:
+    """The block's members; a shader with texture properties also lists them, as
+    bindings (they are not in the block), under "textures"."""
+    shown = {
         "name": shader.name,
         "rules": layout.rules,
         "size": layout.size,
@@ -122,13 +142,22 @@ def _layout_json(shader: Shader, layout: BlockLayout) -> dict:
             for m in layout.members
         ],
     }
+    if shader.textures:
+        shown["textures"] = _textures_json(shader, target)
+    return shown
 
 
 def _format_number(value: float | int | str) -> str:
     return value if isinstance(value, str) else f"{value:g}"
 
 
-def _layout_table(shader: Shader, layout: BlockLayout) -> str:
+def _table(rows: list[tuple[str, ...]]) -> list[str]:
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    return ["  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip()
+            for row in rows]
+
+
+def _layout_table(shader: Shader, layout: BlockLayout, target: Target) -> str:
     header = ("name", "type", "glsl type", "offset", "size", "align", "array stride",
               "matrix stride", "default", "range")
     rows = [header]
@@ -140,11 +169,23 @@ def _layout_table(shader: Shader, layout: BlockLayout) -> str:
             " ".join(_format_number(v) for v in _default_json(m)),
             "-" if prop_range is None else " .. ".join(_format_number(v) for v in prop_range),
         ))
-    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
-    lines = [f"Shader {shader.name} ({layout.rules}): material block of {layout.size} bytes"]
-    for row in rows:
-        lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+    lines = [f"Shader {shader.name} ({layout.rules}): material block of {layout.size} bytes",
+             *_table(rows)]
+    textures = _textures_json(shader, target)
+    if textures:
+        lines.append(f"textures (bound beside the block, target {target.name}):")
+        texture_rows = [("name", "type", "group", "binding", "sampler binding", "default")]
+        texture_rows += [(t["name"], t["type"], str(_or_dash(t["group"])), str(t["binding"]),
+                          str(_or_dash(t["sampler_binding"])),
+                          " ".join(_format_number(v) for v in t["default"])
+                          if isinstance(t["default"], list) else t["default"])
+                         for t in textures]
+        lines += _table(texture_rows)
     return "\n".join(lines)
+
+
+def _or_dash(value: int | None) -> int | str:
+    return "-" if value is None else value
 
 
 def cmd_layout(args: argparse.Namespace) -> int:
@@ -157,9 +198,10 @@ def cmd_layout(args: argparse.Namespace) -> int:
         raise DiagnosticError(problems)
     layouts = [(s, layout_block(s.properties, args.rules, target.storage)) for s in shaders]
     if args.json:
-        print(json.dumps({"shaders": [_layout_json(s, lay) for s, lay in layouts]}, indent=2))
+        print(json.dumps({"shaders": [_layout_json(s, lay, target) for s, lay in layouts]},
+                         indent=2))
     else:
-        print("\n\n".join(_layout_table(s, lay) for s, lay in layouts))
+        print("\n\n".join(_layout_table(s, lay, target) for s, lay in layouts))
     return 0
 
 
@@ -216,6 +258,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     _check_outputs(args)
     cache = default_cache()
     session = Session.open(args.scene, cache, root)
+    _print_diagnostics(session.file.warnings)
     width, height = args.size or session.scene.size
     with Renderer() as renderer:
         largest = renderer.device.limits["max-texture-dimension-2d"]

@@ -26,6 +26,10 @@ rule of `wgshlb.language.values`.
 - `m.snapshot()` / `m.restore(state)` capture and put back everything above (shader,
   bytes, parked values) exactly; restoring counts as a change (`version` grows), so a
   renderer uploads the restored bytes.
+- Texture properties are not in the block: `m[name]` is a Texture (wgshlb.texture), set
+  like a value (`m["albedoMap"] = "brick.png"`, a table of settings, an array, a Texture;
+  paths relative to the working folder) by the rule of wgshlb.texture.texture. They have
+  no range; shader switches keep and park them by name and type like values.
 """
 
 from __future__ import annotations
@@ -33,14 +37,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from wgshlb.language.expressions import Value, evaluate
 from wgshlb.language.model import Bound, Property, Reference, Shader
-from wgshlb.language.types import PropertyType
+from wgshlb.language.types import PropertyType, TextureType
 from wgshlb.language.values import ValueRuleError, coerce, outside
 from wgshlb.layout.block import BlockLayout, fill_defaults, layout_block, member_view
+from wgshlb.texture.texture import Texture, TextureValueError, default_texture, texture_value
 
 
 class MaterialValueError(ValueError):
@@ -64,7 +70,7 @@ def _message(error: Exception) -> str:
     return error.args[0] if isinstance(error, KeyError) else str(error)
 
 
-ParkKey = tuple[str, PropertyType]
+ParkKey = tuple[str, PropertyType | TextureType]
 
 
 def _is_outside(array: np.ndarray, low: float, high: float) -> bool:
@@ -92,10 +98,14 @@ class MaterialState:
     shader: Shader
     data: bytes  # the whole numpy record, padding included
     parked: frozenset[tuple[str, PropertyType, str, tuple[int, ...], bytes]]
+    textures: tuple[tuple[str, Texture], ...] = ()
+    parked_textures: frozenset[tuple[str, TextureType, Texture]] = frozenset()
 
     def __eq__(self, other: object) -> bool:
         return (isinstance(other, MaterialState) and self.shader is other.shader
-                and self.data == other.data and self.parked == other.parked)
+                and self.data == other.data and self.parked == other.parked
+                and self.textures == other.textures
+                and self.parked_textures == other.parked_textures)
 
     __hash__ = None  # type: ignore[assignment]  # equal states need not be one object
 
@@ -105,10 +115,22 @@ class Material:
     uploads the buffer only when it differs from what the GPU has."""
 
     def __init__(self, shader: Shader) -> None:
+        """Raises MaterialValueError when a default image of `shader` cannot be used."""
         self.version = 0
-        self._parked: dict[ParkKey, np.ndarray] = {}
+        self._parked: dict[ParkKey, np.ndarray | Texture] = {}
+        self._textures = self._default_textures(shader)
         self._use(shader)
         fill_defaults(self.buffer, self.layout)
+
+    @staticmethod
+    def _default_textures(shader: Shader) -> dict[str, Texture]:
+        textures = {}
+        for prop in shader.textures:
+            try:
+                textures[prop.name] = default_texture(shader, prop)
+            except TextureValueError as error:
+                raise MaterialValueError(prop.name, str(error)) from None
+        return textures
 
     def _use(self, shader: Shader) -> None:
         self.shader = shader
@@ -122,17 +144,31 @@ class Material:
         try:
             return self.shader.property(name)
         except KeyError:
-            names = ", ".join(p.name for p in self.shader.properties) or "none"
+            names = ", ".join(p.name for p in self.shader.declarations()) or "none"
             raise KeyError(f"shader '{self.shader.name}' has no property '{name}' "
                            f"(it has: {names})") from None
 
     def _view(self, name: str, buffer: np.ndarray | None = None) -> np.ndarray:
         return member_view(self.buffer if buffer is None else buffer, self.layout.member(name))
 
-    def __getitem__(self, name: str) -> np.ndarray:
-        """A copy of the value: (array length?, columns?, rows?), bool as 0/1."""
+    def __getitem__(self, name: str) -> np.ndarray | Texture:
+        """A copy of the value: (array length?, columns?, rows?), bool as 0/1; a texture
+        property's Texture."""
+        if name in self._textures:
+            return self._textures[name]
         self._property(name)
         return self._view(name).copy()
+
+    @property
+    def textures(self) -> dict[str, Texture]:
+        """The texture properties' values, in declaration order."""
+        return dict(self._textures)
+
+    def _texture(self, name: str, value: object) -> Texture:
+        try:
+            return texture_value(value, self._textures[name], Path.cwd())
+        except TextureValueError as error:
+            raise MaterialValueError(name, str(error)) from None
 
     def __setitem__(self, name: str, value: object) -> None:
         self.set(name, value)
@@ -157,7 +193,10 @@ class Material:
 
     def current_range(self, name: str, buffer: np.ndarray | None = None) -> tuple[float, float] \
             | None:
-        """(min, max) of property `name` given the values in `buffer` (default: this one)."""
+        """(min, max) of property `name` given the values in `buffer` (default: this one);
+        None where it has none (a texture's)."""
+        if name in self._textures:
+            return None
         prop_range = self._property(name).range
         if prop_range is None:
             return None
@@ -195,6 +234,10 @@ class Material:
 
     def set(self, name: str, value: object) -> dict[str, np.ndarray]:
         """Write one value; returns the dependents clamped into their moved ranges."""
+        if name in self._textures:
+            self._textures[name] = self._texture(name, value)
+            self.version += 1
+            return {}
         prop = self._property(name)
         array = self._coerce(prop, value)
         self._check_range(prop, array)
@@ -227,9 +270,13 @@ class Material:
         every problem (and writes nothing) if any value or range does not fit."""
         errors: dict[str, Exception] = {}
         arrays: dict[str, np.ndarray] = {}
+        textures: dict[str, Texture] = {}
         for name, value in values.items():
             try:
-                arrays[name] = self._coerce(self._property(name), value)
+                if name in self._textures:
+                    textures[name] = self._texture(name, value)
+                else:
+                    arrays[name] = self._coerce(self._property(name), value)
             except (KeyError, MaterialValueError) as error:
                 errors[name] = error
         buffer = self.buffer.copy()
@@ -242,6 +289,7 @@ class Material:
         if errors:
             raise MaterialValuesError(errors)
         self.buffer[...] = buffer
+        self._textures.update(textures)
         self.version += 1
 
     def _range_problem(self, prop: Property, buffer: np.ndarray,
@@ -276,14 +324,26 @@ class Material:
     def switch_shader(self, shader: Shader) -> ShaderSwitch:
         """Switch shaders as `set_shader` does, parking the values the new shader has no
         property for and taking back parked values it has one for; says what it did."""
+        textures = self._default_textures(shader)  # may refuse: before anything changes
         old = {p.name: (p.type, self._view(p.name).copy()) for p in self.shader.properties}
-        wanted = {(p.name, p.type) for p in shader.properties}
+        old_textures = {t.name: (t.type, self._textures[t.name]) for t in self.shader.textures}
+        wanted = {(p.name, p.type) for p in shader.declarations()}
         parked = dict(self._parked)
         newly_parked: list[tuple[str, str]] = []
-        for name, (prop_type, value) in old.items():
+        for name, (prop_type, value) in (*old.items(), *old_textures.items()):
             if (name, prop_type) not in wanted:
                 parked[(name, prop_type)] = value
                 newly_parked.append((name, prop_type.shlb))
+        # Textures have no range: one of the same name and type is kept, or comes back.
+        kept_textures, restored_textures = [], []
+        for prop in shader.textures:
+            if prop.name in old_textures and old_textures[prop.name][0] == prop.type:
+                kept_textures.append(prop.name)
+                textures[prop.name] = old_textures[prop.name][1]
+            elif (prop.name, prop.type) in parked:
+                restored_textures.append(prop.name)
+                textures[prop.name] = parked.pop((prop.name, prop.type))
+        self._textures = textures
         self._use(shader)
         fill_defaults(self.buffer, self.layout)
         # In declaration order. The order of these writes does not matter: each is a
@@ -309,20 +369,29 @@ class Material:
                 del parked[(name, shader.property(name).type)]
         self._parked = parked
         self.version += 1
-        return ShaderSwitch(tuple(n for n in carried if n not in dropped),
-                            tuple(n for n in restored if n not in unfit), dropped, unfit,
+        order = {p.name: i for i, p in enumerate(shader.declarations())}
+        kept = [n for n in carried if n not in dropped] + kept_textures
+        restored = [n for n in restored if n not in unfit] + restored_textures
+        return ShaderSwitch(tuple(sorted(kept, key=order.__getitem__)),
+                            tuple(sorted(restored, key=order.__getitem__)), dropped, unfit,
                             tuple(newly_parked))
 
     @property
-    def parked(self) -> dict[ParkKey, np.ndarray]:
-        """Copies of the parked values by (name, type), shaped as the type's values."""
-        return {key: value.copy() for key, value in self._parked.items()}
+    def parked(self) -> dict[ParkKey, np.ndarray | Texture]:
+        """Copies of the parked values by (name, type), shaped as the type's values (a
+        Texture, which does not change, for a texture)."""
+        return {key: value if isinstance(value, Texture) else value.copy()
+                for key, value in self._parked.items()}
 
     def snapshot(self) -> MaterialState:
         """Everything this Material holds, for `restore`."""
+        values = {k: v for k, v in self._parked.items() if not isinstance(v, Texture)}
         return MaterialState(self.shader, self.buffer.tobytes(), frozenset(
             (name, prop_type, value.dtype.str, value.shape, value.tobytes())
-            for (name, prop_type), value in self._parked.items()))
+            for (name, prop_type), value in values.items()),
+            tuple(self._textures.items()), frozenset(
+            (name, texture_type, value) for (name, texture_type), value in self._parked.items()
+            if isinstance(value, Texture)))
 
     def restore(self, state: MaterialState) -> None:
         """Put back exactly what `snapshot` captured (this Material stays the same object,
@@ -334,6 +403,9 @@ class Material:
         self.buffer.reshape(-1).view(np.uint8)[:] = np.frombuffer(state.data, np.uint8)
         self._parked = {(name, prop_type): np.frombuffer(data, dtype).reshape(shape).copy()
                         for name, prop_type, dtype, shape, data in state.parked}
+        self._parked.update({(name, texture_type): texture
+                             for name, texture_type, texture in state.parked_textures})
+        self._textures = dict(state.textures)
         self.version += 1
 
     def _settle_switch(self, carried: set[str]) -> list[str] | None:

@@ -35,7 +35,10 @@ of its type (`scene_file.toml_value`). It holds:
   drops the key of a value it did not keep).
 Values equal to their default are otherwise left out, which keeps files small. Loading
 the file gives the same bytes either way. A material that is never edited keeps its
-values as the file wrote them.
+values as the file wrote them. A texture value is its file relative to the scene file,
+with the settings that differ from a file's defaults (`scene_file.texture_toml`); so the
+session takes texture values as the scene file does (paths relative to it, inside the
+root) and refuses one made from an array, which a scene file could not name.
 
 `reload(path)` checks a changed `.shlb` file again (parse, semantics, names unique
 across the library, and the session's `checker` when one is given, such as a GLSL
@@ -54,7 +57,8 @@ shaders stay in use with their values, and the diagnostics are returned (and kep
   back a stale shader.
 
 `save(path=None)` writes the scene model with `scene_file.save_scene`, atomically.
-Relative shader and mesh paths are rebased when the file moves to another folder.
+Relative shader, mesh and texture paths are rebased when the file moves to another
+folder.
 Parked values are not written: they are not properties of the current shader.
 `has_unsaved_changes` is true after any edit or value-changing reload. It is false after
 `save`, and again after undoing or redoing back to the saved step.
@@ -80,7 +84,7 @@ from wgshlb.language.library import FileResult, Library, check_file, read_source
 from wgshlb.language.model import Shader
 from wgshlb.language.types import TYPES, PropertyType
 from wgshlb.language.values import ValueRuleError, coerce
-from wgshlb.material import Material, MaterialState, ShaderSwitch
+from wgshlb.material import Material, MaterialState, MaterialValueError, ShaderSwitch
 from wgshlb.scene.build import (
     SCENE_RULES,
     BuiltScene,
@@ -91,7 +95,8 @@ from wgshlb.scene.build import (
 )
 from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError
 from wgshlb.scene.model import Actor, MaterialSpec, Scene
-from wgshlb.scene.scene_file import load_scene, save_scene, toml_value
+from wgshlb.scene.scene_file import load_scene, save_scene, texture_toml, toml_value
+from wgshlb.texture.texture import Texture, TextureValueError, default_problems, texture_value
 
 ShaderCheck = Callable[[Shader], list[Diagnostic]]
 ActorRef = int | str  # an index into `actors`, or an actor's name
@@ -162,6 +167,19 @@ def _same(a: object, b: object) -> bool:
     if isinstance(a, str | int | bool | type(None)):
         return a == b
     return a is b
+
+
+def _rebased_textures(values: Mapping[str, object], shader: Shader,
+                      rebase: Callable[[str], str]) -> dict:
+    """Spec values with the file of each texture value read from another folder."""
+    rebased = dict(values)
+    for prop in shader.textures:
+        value = rebased.get(prop.name)
+        if isinstance(value, str):
+            rebased[prop.name] = rebase(value)
+        elif isinstance(value, dict) and isinstance(value.get("file"), str):
+            rebased[prop.name] = {**value, "file": rebase(value["file"])}
+    return rebased
 
 
 def _only(values: Mapping[str, object], names: Iterable[str]) -> dict:
@@ -397,6 +415,8 @@ class Session:
         """Write one value (Material.set); returns the dependents it clamped. Undo puts
         back the value and every clamped dependent."""
         target = self.material(material)
+        if name in target.textures:
+            value = self._scene_texture(target, name, value)
         with self.edit(f"set {material}.{name}"):
             self._touch_material(target)
             clamped = target.set(name, value)
@@ -421,7 +441,8 @@ class Session:
         self._check_material_name(name)
         material = Material(self._shader(shader))
         if values:
-            material.update(values)
+            material.update({k: self._scene_texture(material, k, v) if k in material.textures
+                             else v for k, v in values.items()})
         self._specs[material] = MaterialSpec(shader)
         self._write_spec(material, written=set(values or ()))
         with self.edit(f"add material {name}"):
@@ -577,6 +598,20 @@ class Session:
 
     # --- the scene model's values ---
 
+    def _scene_texture(self, material: Material, name: str, value: object) -> Texture:
+        """A texture value as the scene file takes it: paths relative to the scene file,
+        inside the root; from a file, so that saving can name it."""
+        current = material[name]
+        assert isinstance(current, Texture)
+        try:
+            texture = texture_value(value, current, self.folder, self.root)
+        except TextureValueError as error:
+            raise MaterialValueError(name, str(error)) from None
+        if texture.path is None and texture != self._default(material.shader)[name]:
+            raise MaterialValueError(name, f"a scene's texture is an image file; "
+                                           f"{texture.image.source} has none to save")
+        return texture
+
     def _default(self, shader: Shader) -> Material:
         cached = self._defaults.get(id(shader))
         if cached is None or cached[0] is not shader:
@@ -602,7 +637,14 @@ class Session:
             if name in written or name in previous \
                     or current.tobytes() != defaults[name].tobytes():
                 values[name] = toml_value(prop.type, current, material.current_range(name))
-        return values
+        for name, texture in material.textures.items():
+            if again is not None and name not in again:
+                if name in previous:
+                    values[name] = previous[name]
+            elif name in written or name in previous or texture != defaults[name]:
+                values[name] = texture_toml(texture, self.folder)
+        order = [p.name for p in material.shader.declarations() if p.name in values]
+        return {name: values[name] for name in order}
 
     def _write_spec(self, material: Material, changed: Iterable[str] | None = None,
                     written: Iterable[str] = (), kept: Iterable[str] | None = None) -> None:
@@ -628,7 +670,8 @@ class Session:
     def _check_file(self, path: Path, target: str) -> tuple[FileResult | None, list[Diagnostic]]:
         """The file checked as a whole: its result, and every problem that keeps it from
         being used (unreadable, not UTF-8, parse and semantic errors, a name another file
-        of the library declares, the checker's findings on each changed shader)."""
+        of the library declares, a default image that cannot be used, the checker's
+        findings on each changed shader)."""
         source = read_source(path)
         if isinstance(source, Diagnostic):
             return None, [source]
@@ -642,6 +685,8 @@ class Session:
                 diagnostics.append(at(source, offset, (
                     f"duplicate shader name '{name}' (first defined at "
                     f"{other.source.path}:{line}:{col})")))
+        for shader in checked.shaders:
+            diagnostics += default_problems(shader, self.root)
         if not diagnostics and self.checker is not None:
             for shader in checked.shaders:
                 if shader != self.library.shaders.get(shader.name):  # unchanged: checked
@@ -749,19 +794,29 @@ class Session:
         if rebase is None:
             save_scene(self.scene, target)
         else:
+            materials = {name: replace(spec, values=_rebased_textures(
+                spec.values, self.materials[name].shader, rebase))
+                for name, spec in self.scene.materials.items()}
             save_scene(replace(self.scene, shaders=[rebase(s) for s in self.scene.shaders],
+                               materials=materials,
                                actors=[self._rebased_actor(a, rebase)
                                        for a in self.scene.actors]), target)
             self.scene.shaders[:] = [rebase(s) for s in self.scene.shaders]
-            # Every actor history can bring back, so an undone removal has the new path.
+            # Every actor and material value history can bring back, so an undone removal
+            # or edit has the new paths.
             known = {id(a): a for a in self.scene.actors}
+            values = [(spec.values, material.shader) for material, spec in self._specs.items()]
             for step in self._undo + self._redo:
                 for part in step.parts.values():
                     for record in (part.before, part.after):
                         if isinstance(record, _Structure):
                             known.update((id(a), a) for a, _ in record.actors)
+                        if isinstance(record, _MaterialRecord):
+                            values.append((record.values, record.state.shader))
             for model in known.values():
                 model.mesh = self._rebased_actor(model, rebase).mesh
+            for held, shader in values:
+                held.update(_rebased_textures(held, shader, rebase))
         self.path = target
         self.folder = folder
         self._saved = self._top()

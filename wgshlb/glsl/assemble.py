@@ -102,6 +102,11 @@ def converted_name(member: MemberLayout) -> str:
     return f"wgshlb_material_{member.name}"
 
 
+def texture_names(name: str) -> tuple[str, str]:
+    """The globals of texture property `name`: its texture and its sampler."""
+    return f"wgshlb_texture_{name}", f"wgshlb_sampler_{name}"
+
+
 def _block_member(member: MemberLayout) -> str:
     base, _, count = member.glsl_type.partition("[")
     return f"    {base} {member.name}{'[' + count if count else ''};\n"
@@ -154,10 +159,19 @@ def _insert_material(assembled: AssembledShader) -> None:
         _template_runs(assembled, MATERIAL_TEMPLATE, _MATERIAL_INSERTS)
 
 
+def _insert_textures(assembled: AssembledShader) -> None:
+    """Each texture property's declarations, mapped to its position in the source."""
+    dialect = assembled.target.dialect
+    for index, texture in enumerate(assembled.shader.textures):
+        text = dialect.texture_declarations(index, *texture_names(texture.name))
+        assembled._append(text, Origin("point", texture.offset))
+        assembled._append("\n", Origin("template", template=FRAGMENT_TEMPLATE))
+
+
 def _function_runs(assembled: AssembledShader, function: Function) -> None:
-    """Copy a function verbatim but for two rewrites, each mapped to its source position:
-    `color` in the signature becomes vec4, and `material.NAME` of a converted member
-    becomes the private global holding it."""
+    """Copy a function verbatim but for three rewrites, each mapped to its source
+    position: `color` in the signature becomes vec4, `material.NAME` of a converted member
+    becomes the private global holding it, and of a texture the target's sampler2D."""
     source = assembled.shader.source.text
     rewrites: list[tuple[int, int, str]] = [
         (o, o + len("color"), "vec4")
@@ -165,6 +179,8 @@ def _function_runs(assembled: AssembledShader, function: Function) -> None:
         if source.startswith("color", o)
     ]
     converted = {m.name: converted_name(m) for m in _converted(assembled)}
+    sampled = assembled.target.dialect.sampled
+    converted.update({t.name: sampled(*texture_names(t.name)) for t in assembled.shader.textures})
     if converted:
         body = source[function.body_offset : function.end]
         for match in _MATERIAL_MEMBER.finditer(body):
@@ -227,6 +243,7 @@ def assemble_fragment(shader: Shader, target: Target = DEFAULT_TARGET) -> Assemb
     assembled = _start(shader, target)
     _template_runs(assembled, FRAGMENT_TEMPLATE, {
         "material": _insert_material,
+        "textures": _insert_textures,
         "methods": _insert_methods,
         "load_material": _insert_load,
     })

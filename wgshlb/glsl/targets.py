@@ -10,8 +10,8 @@ A target provides
   checker reserves (`load_library(..., rules=target.language_rules)`);
 - the stored-type policy of its uniform blocks (layout/storage.py), so its layouts
   (`target.layout(properties)`);
-- its limits (the largest material block), checked by `target.check(shader)`, which the
-  assembly (glsl/assemble.py) runs too.
+- its limits (the largest material block, the textures a material takes), checked by
+  `target.check(shader)`, which the assembly (glsl/assemble.py) runs too.
 
 Every uniform block of every target says std140: relying on the default layout is what
 breaks on GL, where Mesa's default `shared` layout is std430.
@@ -38,6 +38,16 @@ BLOCK_RULES = "std140"  # of every uniform block in every target
 
 
 @dataclass(frozen=True)
+class TextureSlots:
+    """Where one texture property is bound: a group (None where there are none) and the
+    binding of its texture, and of its sampler where samplers are separate (else None)."""
+
+    group: int | None
+    binding: int
+    sampler_binding: int | None
+
+
+@dataclass(frozen=True)
 class Dialect:
     """How a dialect of GLSL 450 declares resources and reads the instance index."""
 
@@ -46,6 +56,28 @@ class Dialect:
     instance_index: str  # the actor's index in the vertex stage
     instance_declarations: str  # what `instance_index` needs declared
     glslang_options: tuple[str, ...]  # glslangValidator's options for these semantics
+
+    def texture_slots(self, index: int) -> TextureSlots:
+        """Where a material's texture `index` (declaration order) is bound."""
+        if self.descriptor_sets:
+            return TextureSlots(bindings.MATERIAL_GROUP, bindings.texture_binding(index),
+                                bindings.sampler_binding(index))
+        return TextureSlots(None, bindings.texture_unit(index), None)
+
+    def texture_declarations(self, index: int, texture: str, sampler: str) -> str:
+        """The declarations of a material's texture `index`, named `texture` (and, with
+        separate samplers, `sampler`)."""
+        slots = self.texture_slots(index)
+        if slots.group is None:
+            return f"layout(binding = {slots.binding}) uniform sampler2D {texture};"
+        return (f"layout(set = {slots.group}, binding = {slots.binding}) "
+                f"uniform texture2D {texture};\n"
+                f"layout(set = {slots.group}, binding = {slots.sampler_binding}) "
+                f"uniform sampler {sampler};")
+
+    def sampled(self, texture: str, sampler: str) -> str:
+        """What `material.NAME` of a texture becomes in method code: a sampler2D."""
+        return f"sampler2D({texture}, {sampler})" if self.descriptor_sets else texture
 
     def resource_layout(self, block: str) -> str:
         """The layout qualifier of one buffer of the binding contract."""
@@ -144,6 +176,11 @@ class Target:
             reason = reserved_reason(function.name, rules)
             if reason:
                 problems.append(at(source, function.name_offset, f"function name {reason}"))
+        if len(shader.textures) > bindings.MAX_MATERIAL_TEXTURES:
+            problems.append(at(source, shader.textures[bindings.MAX_MATERIAL_TEXTURES].name_offset,
+                               f"'{shader.name}' has {len(shader.textures)} texture properties; "
+                               f"a material takes at most {bindings.MAX_MATERIAL_TEXTURES} "
+                               f"(target {self.name})"))
         size = self.layout(shader.properties).size
         if size > self.max_block_size:
             problems.append(at(source, shader.name_offset, (

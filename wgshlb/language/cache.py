@@ -47,9 +47,11 @@ from wgshlb.language.model import (
     Range,
     Reference,
     Shader,
+    Text,
+    TextureProperty,
 )
 from wgshlb.language.rules import NO_TARGET, LanguageRules
-from wgshlb.language.types import PropertyType, ValueType
+from wgshlb.language.types import PropertyType, TextureType, ValueType
 
 _PACKAGE = Path(__file__).resolve().parent.parent
 _FRONT_END = ("diagnostics.py", "language/*.py", "language/*.lark", "language/*.txt")
@@ -74,7 +76,8 @@ _UTIME_FOLLOWS = os.utime not in os.supports_follow_symlinks
 # The only classes an entry may name. Nothing named by an entry is imported or evaluated.
 _CLASSES: dict[str, type] = {cls.__name__: cls for cls in (
     FileResult, Shader, Property, Function, Parameter, Range, Bound, Number, Reference,
-    Call, Negate, Binary, PropertyType, ValueType, Diagnostic,
+    Call, Negate, Binary, Text, PropertyType, ValueType, TextureProperty, TextureType,
+    Diagnostic,
 )}
 
 

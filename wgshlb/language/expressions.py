@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from wgshlb.language.model import Binary, Call, Expr, Negate, Number, Reference
+from wgshlb.language.model import Binary, Call, Expr, Negate, Number, Reference, Text
 from wgshlb.language.types import TYPES
 from wgshlb.language.values import ValueRuleError, component
 
@@ -134,6 +134,9 @@ def _evaluate(expr: Expr, resolve: Callable[[Reference], Value]) -> Value:
             return Value((0,), "bool")
         case Reference():
             return resolve(expr)
+        case Text():
+            raise EvaluationError(expr.offset, "a string can only be the image file of a "
+                                               "texture property (sampler2D)")
         case Call(args=args):
             return _construct(expr, [_evaluate(a, resolve) for a in args])
         case Negate(operand=operand, sign=sign):

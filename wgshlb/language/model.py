@@ -13,7 +13,7 @@ from functools import cached_property
 from types import MappingProxyType
 
 from wgshlb.diagnostics import SourceFile
-from wgshlb.language.types import PropertyType
+from wgshlb.language.types import PropertyType, TextureType
 
 _CALL = re.compile(r"\b(\w+)\s*\(")
 
@@ -57,7 +57,15 @@ class Binary:
     offset: int
 
 
-Expr = Number | Reference | Call | Negate | Binary
+@dataclass(frozen=True)
+class Text:
+    """A string literal: only a texture property's image file (`{"textures/brick.png"}`)."""
+
+    value: str
+    offset: int
+
+
+Expr = Number | Reference | Call | Negate | Binary | Text
 
 
 def expr_source(expr: Expr) -> str:
@@ -67,6 +75,8 @@ def expr_source(expr: Expr) -> str:
             return text
         case Reference(name=name):
             return name
+        case Text(value=value):
+            return f'"{value}"'
         case Call(name=name, args=args):
             return f"{name}({', '.join(expr_source(a) for a in args)})"
         case Negate(operand=operand, sign=sign):
@@ -131,6 +141,20 @@ class Property:
 
 
 @dataclass(frozen=True)
+class TextureProperty:
+    """A texture property: not part of the material block, bound beside it. Its default
+    is an image file or, without one, a solid color (opaque white when omitted)."""
+
+    name: str
+    type: TextureType
+    file: str | None  # as written: relative to the .shlb file's folder, or absolute
+    color: tuple[float, ...]  # RGBA in 0..1: the 1x1 image used when there is no file
+    default_exprs: tuple[Expr, ...] | None
+    offset: int
+    name_offset: int
+
+
+@dataclass(frozen=True)
 class Parameter:
     qualifiers: tuple[str, ...]
     type_name: str
@@ -173,6 +197,7 @@ class Shader:
     # The checker's dependency graph as (property, the properties its default and range
     # name) pairs, in dependency order: each after everything it names.
     dependency_graph: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    textures: tuple[TextureProperty, ...] = ()  # the texture properties, in order
 
     @cached_property
     def dependencies(self) -> Mapping[str, tuple[str, ...]]:
@@ -185,6 +210,16 @@ class Shader:
             if prop.name == name:
                 return prop
         raise KeyError(name)
+
+    def texture(self, name: str) -> TextureProperty:
+        for prop in self.textures:
+            if prop.name == name:
+                return prop
+        raise KeyError(name)
+
+    def declarations(self) -> list[Property | TextureProperty]:
+        """Value and texture properties together, in declaration order (an inspector's)."""
+        return sorted((*self.properties, *self.textures), key=lambda p: p.offset)
 
     def bound_names(self, name: str) -> tuple[str, ...]:
         """The properties that the range of property `name` names."""

@@ -21,6 +21,7 @@ from wgshlb.language.model import (
     Number,
     Parameter,
     Reference,
+    Text,
 )
 
 
@@ -57,6 +58,7 @@ _TERMINAL_WORDS = {
     "METHOD": "'Method'",
     "SUM_OP": "'+' or '-'",
     "MUL_OP": "an operator",
+    "STRING": "a string",
     "_BODY_TEXT": "GLSL code",
     "$END": "end of file",
 }
@@ -66,7 +68,7 @@ _MAX_SYNTAX_ERRORS = 20
 _OUTSIDE_SHADERS = {"SHADER", "$END"}
 _SHADER_LINE = re.compile(r"^[ \t]*Shader\b", re.M)
 # Characters a token outside method bodies can begin with.
-_TOKEN_STARTS = frozenset("{}()[],+-*/%._" + string.ascii_letters + string.digits)
+_TOKEN_STARTS = frozenset('{}()[],+-*/%._"' + string.ascii_letters + string.digits)
 # As the grammar's COMMENT: a lazy single-character repeat, constant memory in re.
 _COMMENT = re.compile(r"//[^\n]*|/\*[\s\S]*?\*/")
 
@@ -289,6 +291,9 @@ def _expr(node: Tree | Token, depth: int = 0) -> Expr:
     match node.data:
         case "int_literal" | "float_literal":
             return _number(node.children[0])
+        case "string_literal":
+            token = node.children[0]
+            return Text(str(token)[1:-1], token.start_pos)
         case "reference":
             token = node.children[0]
             return Reference(str(token), token.start_pos)

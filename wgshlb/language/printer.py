@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from wgshlb.language.model import Property, Range, Shader, expr_source
+from wgshlb.language.model import Property, Range, Shader, TextureProperty, expr_source
 
 _INDENT = "    "
 
@@ -23,13 +23,15 @@ def _range_source(prop_range: Range | None) -> str | None:
     return f"({expr_source(prop_range.min.expr)}, {expr_source(prop_range.max.expr)})"
 
 
-def format_property(prop: Property) -> str:
+def format_property(prop: Property | TextureProperty) -> str:
     """One declaration: `TYPE NAME[N] {default exprs} (min, max)`, omitted parts left out."""
-    parts = [prop.type.element.name, prop.name]
-    if prop.type.array_length:
-        parts[-1] += f"[{prop.type.array_length}]"
+    parts = [prop.type.shlb, prop.name]
+    if isinstance(prop, Property) and prop.type.array_length:
+        parts = [prop.type.element.name, f"{prop.name}[{prop.type.array_length}]"]
     if prop.default_exprs is not None:
         parts.append("{" + ", ".join(expr_source(e) for e in prop.default_exprs) + "}")
+    if isinstance(prop, TextureProperty):
+        return " ".join(parts)
     bounds = _range_source(prop.range)
     if bounds is not None:
         parts.append(bounds)
@@ -39,9 +41,10 @@ def format_property(prop: Property) -> str:
 def format_shader(shader: Shader) -> str:
     """The shader as .shlb text: one Property block, then one Method block per function."""
     lines = [f"Shader {shader.name}", "{"]
-    if shader.properties:
+    declarations = shader.declarations()
+    if declarations:
         lines += [f"{_INDENT}Property", f"{_INDENT}{{"]
-        lines += [f"{_INDENT * 2}{format_property(p)}" for p in shader.properties]
+        lines += [f"{_INDENT * 2}{format_property(p)}" for p in declarations]
         lines.append(f"{_INDENT}}}")
     for function in shader.functions:
         # Verbatim: the first line is re-indented, the rest keeps its original indentation.

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 from wgshlb.diagnostics import Diagnostic, SourceFile, at
 from wgshlb.language.expressions import EvaluationError, Value, evaluate
 from wgshlb.language.model import (
@@ -13,12 +15,21 @@ from wgshlb.language.model import (
     Range,
     Reference,
     Shader,
+    Text,
+    TextureProperty,
     references,
 )
 from wgshlb.language.parser import PropertyDecl, ShaderDecl
 from wgshlb.language.reserved import reserved_reason
 from wgshlb.language.rules import NO_TARGET, LanguageRules
-from wgshlb.language.types import TYPES, PropertyType, ValueType
+from wgshlb.language.types import (
+    SAMPLING_FUNCTIONS,
+    TEXTURE_TYPES,
+    TYPES,
+    PropertyType,
+    TextureType,
+    ValueType,
+)
 from wgshlb.language.values import ValueRuleError, coerce, float_number, outside
 
 # Types a method signature may use besides the property types.
@@ -33,6 +44,11 @@ _PARAMETER_QUALIFIERS = frozenset({"in", "out", "inout", "const"})
 # A std140 array element takes 16 bytes at least, and no target takes a block over 64 KiB.
 # The block's size itself is the target's limit, checked by the target (glsl/targets.py).
 MAX_ARRAY_LENGTH = 4096
+_COLOR = PropertyType(TYPES["color"])
+_WHITE = (1.0, 1.0, 1.0, 1.0)
+# `material.NAME`, and what comes before it on the line: a sampling call's `texture(`.
+_MATERIAL_MEMBER = re.compile(r"\bmaterial\s*\.\s*(\w+)")
+_SAMPLING_CALL = re.compile(r"\b(\w+)\s*\(\s*$")
 
 
 def _default_value(value_type: ValueType) -> tuple[float, ...]:
@@ -66,6 +82,7 @@ class _ShaderChecker:
         self.rules = rules
         self.diagnostics: list[Diagnostic] = []
         self.types: dict[str, PropertyType] = {}
+        self.texture_types: dict[str, TextureType] = {}
         self.decls: dict[str, PropertyDecl] = {}
         self.values: dict[str, Value | None] = {}  # None: the default has errors
         self.failed: set[str] = set()
@@ -134,12 +151,16 @@ class _ShaderChecker:
             )
             return
         self.decls[decl.name] = decl
+        if decl.type_name in TEXTURE_TYPES:
+            self.declare_texture(decl)
+            return
         element = TYPES.get(decl.type_name)
         if element is None:
             self.failed.add(decl.name)
             self.error(
                 decl.type_offset,
-                f"unknown type '{decl.type_name}'; property types are {', '.join(TYPES)}",
+                f"unknown type '{decl.type_name}'; property types are "
+                f"{', '.join([*TYPES, *TEXTURE_TYPES])}",
             )
             return
         length = 0
@@ -156,10 +177,23 @@ class _ShaderChecker:
             length = decl.array_length
         self.types[decl.name] = PropertyType(element, length)
 
+    def declare_texture(self, decl: PropertyDecl) -> None:
+        texture_type = TEXTURE_TYPES[decl.type_name]
+        if decl.array_length is not None:
+            self.failed.add(decl.name)
+            self.error(decl.array_offset, f"a {texture_type.name} property cannot be an array")
+        if decl.range is not None:
+            self.failed.add(decl.name)
+            self.error(decl.range_offset, f"{texture_type.name} '{decl.name}' takes no range")
+        self.texture_types[decl.name] = texture_type
+
     def resolve(self, name: str, ref: Reference) -> Value:
         """The default of property `name`, for another property's expression."""
         if name not in self.decls:
             raise EvaluationError(ref.offset, f"unknown property '{name}'")
+        if name in self.texture_types:
+            raise EvaluationError(ref.offset, f"'{name}' is a texture: it has no value "
+                                              "to use in an expression")
         if name in self.failed or name not in self.types:
             raise _AlreadyReported()
         value = self.evaluate_default(name)
@@ -278,7 +312,75 @@ class _ShaderChecker:
             name_offset=decl.name_offset,
         )
 
+    def build_texture(self, decl: PropertyDecl) -> TextureProperty | None:
+        """A texture property: its default is one image file (a string) or a color."""
+        if decl.name in self.failed or decl.name not in self.texture_types:
+            return None
+        texture_type = self.texture_types[decl.name]
+        file, color = None, _WHITE
+        exprs = decl.initializer
+        texts = [e for e in exprs or () if isinstance(e, Text)]
+        if exprs is None:
+            pass
+        elif not exprs:
+            self.error(decl.initializer_offset, f"empty default for {texture_type.name} "
+                                                f"'{decl.name}'")
+            return None
+        elif texts:
+            if len(exprs) != 1:
+                self.error(decl.initializer_offset, f"the default of '{decl.name}' is one "
+                                                    "image file, or a color")
+                return None
+            file = texts[0].value
+            if not file.strip():
+                self.error(texts[0].offset, "an empty image file name")
+                return None
+        else:
+            color = self.texture_color(decl, exprs)
+            if color is None:
+                return None
+        return TextureProperty(decl.name, texture_type, file, color,
+                               tuple(exprs) if exprs is not None else None, decl.type_offset,
+                               decl.name_offset)
+
+    def texture_color(self, decl: PropertyDecl, exprs: list[Expr]) -> tuple[float, ...] | None:
+        """The solid color of `{rgba(...)}`: a color value, each component within 0..1
+        (the 8-bit texel it becomes)."""
+        try:
+            parts = [self._evaluate(e) for e in exprs]
+        except EvaluationError as error:
+            self.report(error)
+            return None
+        components = [bool(c) if p.kind == "bool" else c for p in parts for c in p.components]
+        try:
+            color = coerce(_COLOR, components)
+        except ValueRuleError as error:
+            self.error(decl.initializer_offset, f"default of '{decl.name}': {error}")
+            return None
+        refused = outside(color, 0.0, 1.0)
+        if refused:
+            self.error(decl.initializer_offset, f"the color of texture '{decl.name}' "
+                                                f"({refused[0]:g}) is outside 0..1")
+            return None
+        return tuple(float(c) for c in color)
+
     # --- functions ---
+
+    def check_texture_uses(self, function: Function) -> None:
+        """A texture property in method code can only be sampled: the first argument of
+        texture(), textureLod()... (the assembler turns it into a sampler2D there)."""
+        text = self.source.text
+        body = text[function.body_offset:function.end]
+        for match in _MATERIAL_MEMBER.finditer(body):
+            if match[1] not in self.texture_types:
+                continue
+            start = function.body_offset + match.start()
+            line_start = text.rfind("\n", 0, start) + 1
+            call = _SAMPLING_CALL.search(text, line_start, start)
+            if call is None or call[1] not in SAMPLING_FUNCTIONS:
+                self.error(start, f"texture '{match[1]}' can only be sampled: pass it as the "
+                                  "first argument of texture(), textureLod(), textureSize() "
+                                  "or another sampling function")
 
     def check_type_name(self, name: str, offset: int, what: str) -> None:
         if name not in _SIGNATURE_TYPES:
@@ -338,15 +440,19 @@ class _ShaderChecker:
             if name in self.types:
                 self.evaluate_default(name)
         properties = tuple(p for p in (self.build_property(d) for d in self.decl.properties) if p)
+        textures = tuple(t for t in (self.build_texture(d) for d in self.decl.properties) if t)
         seen: dict[str, Function] = {}
         for function in self.decl.functions:
             self.check_function(function, seen)
+            self.check_texture_uses(function)
         self.check_main_shader()
         if self.diagnostics:
             return None
         return Shader(
             self.decl.name, self.source, self.decl.offset, self.decl.name_offset, properties,
-            tuple(self.decl.functions), tuple((name, self.graph[name]) for name in order),
+            tuple(self.decl.functions),
+            tuple((name, self.graph[name]) for name in order if name in self.types),
+            textures,
         )
 
 

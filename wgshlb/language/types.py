@@ -79,3 +79,29 @@ class PropertyType:
     def glsl(self) -> str:
         suffix = f"[{self.array_length}]" if self.array_length else ""
         return self.element.glsl + suffix
+
+
+@dataclass(frozen=True)
+class TextureType:
+    """A texture property's type: an image sampled by the method code, bound beside the
+    material block rather than stored in it."""
+
+    name: str  # as written in .shlb: sampler2D
+    dimension: str  # "2D"
+
+    @property
+    def shlb(self) -> str:
+        return self.name
+
+
+TEXTURE_TYPES: dict[str, TextureType] = {"sampler2D": TextureType("sampler2D", "2D")}
+
+# The GLSL functions that take a 2D sampler as their first argument: the only places
+# method code may name a texture property (`texture(material.albedoMap, gTexCoord)`).
+SAMPLING_FUNCTIONS = frozenset({
+    "texture", "textureLod", "textureSize", "texelFetch", "textureGrad", "textureOffset",
+    "textureLodOffset", "textureGradOffset", "texelFetchOffset", "textureProj",
+    "textureProjLod", "textureProjGrad", "textureProjOffset", "textureProjLodOffset",
+    "textureProjGradOffset", "textureQueryLevels", "textureQueryLod", "textureGather",
+    "textureGatherOffset",
+})

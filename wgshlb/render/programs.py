@@ -14,6 +14,7 @@ import enum
 import hashlib
 import itertools
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -25,7 +26,6 @@ from wgshlb.glsl.bindings import FRAGMENT_OUTPUT_LOCATION
 from wgshlb.glsl.compile import IsolatedCompiler
 from wgshlb.glsl.pipeline_state import create_material_pipeline, vertex_module
 from wgshlb.language.model import Shader
-from wgshlb.layout.block import BlockLayout
 from wgshlb.render.stats import FrameStats
 
 # Drawn where a material has no good version of its shader, as Unity's magenta: a color
@@ -59,13 +59,15 @@ class Status(enum.Enum):
 PENDING, READY, FAILED = Status.PENDING, Status.READY, Status.FAILED
 
 
-LayoutSignature = tuple[int, tuple[tuple[str, str, int], ...]]
+LayoutSignature = tuple[int, tuple[tuple[str, str, int], ...], tuple[str, ...]]
 
 
-def layout_signature(layout: BlockLayout) -> LayoutSignature:
-    """Equal for two blocks whose bytes mean the same: a pipeline of one can draw with a
-    buffer written for the other."""
-    return layout.size, tuple((m.name, m.glsl_type, m.offset) for m in layout.members)
+def layout_signature(assembled: AssembledShader) -> LayoutSignature:
+    """Equal for two material groups whose contents mean the same: a pipeline of one can
+    draw with a bind group made for the other (the same block bytes, the same textures)."""
+    layout = assembled.layout
+    return (layout.size, tuple((m.name, m.glsl_type, m.offset) for m in layout.members),
+            tuple(t.name for t in assembled.shader.textures))
 
 
 @dataclass(eq=False)
@@ -74,6 +76,7 @@ class Program:
     glsl: str
     layout: LayoutSignature
     serial: int  # creation order: the newest ready program of a name is its last good one
+    textures: int = 0  # how many textures its material group holds
     status: Status = Status.PENDING
     diagnostics: list[Diagnostic] = field(default_factory=list)
     names: set[str] = field(default_factory=set)
@@ -103,13 +106,14 @@ class Programs:
     - `isolate` and `background`: submitted to the worker; `poll()` collects answers.
     """
 
-    def __init__(self, device: wgpu.GPUDevice, layout: wgpu.GPUPipelineLayout, *,
+    def __init__(self, device: wgpu.GPUDevice,
+                 layout: Callable[[int], wgpu.GPUPipelineLayout], *,
                  isolate: bool, background: bool, compiler: Compiler | None = None) -> None:
         self.device = device
         self.isolate = isolate or compiler is not None
         self.background = background and self.isolate
         self.errors: dict[str, list[Diagnostic]] = {}  # shader name -> why it failed
-        self._layout = layout
+        self._layout = layout  # the pipeline layout for a count of material textures
         self._vertex = vertex_module(device)
         self._compiler = compiler
         self._own_compiler = compiler is None  # started here, so closed here
@@ -124,7 +128,7 @@ class Programs:
         self._failed_serial: dict[str, int] = {}  # name -> serial of the failure shown
         self._serials = itertools.count()
         # Its layout matches no block's: no material's bytes are ever "compatible" with it.
-        self.fallback = Program("fallback", FALLBACK_GLSL, (-1, ()), -1, Status.READY)
+        self.fallback = Program("fallback", FALLBACK_GLSL, (-1, (), ()), -1, 0, Status.READY)
 
     def close(self) -> None:
         if self._compiler is not None and self._own_compiler:
@@ -158,8 +162,8 @@ class Programs:
         key = _glsl_key(assembled.glsl)
         program = self._programs.get(key)
         if program is None:
-            program = Program(key, assembled.glsl, layout_signature(assembled.layout),
-                              next(self._serials))
+            program = Program(key, assembled.glsl, layout_signature(assembled),
+                              next(self._serials), len(shader.textures))
             self._programs[key] = program
             program.names.add(shader.name)
             self._start(program, assembled)
@@ -181,7 +185,8 @@ class Programs:
         """A failed program without GLSL; its layout matches no other, so no other
         version's pipeline is ever drawn with its materials' bytes."""
         serial = next(self._serials)
-        program = Program(f"unassembled:{serial}", "", (-1, ()), serial, names={shader.name})
+        program = Program(f"unassembled:{serial}", "", (-1, (), ()), serial,
+                          names={shader.name})
         self._settle(program, diagnostics)
         return program
 
@@ -247,7 +252,8 @@ class Programs:
                                                                   label="material_frag")
             pipeline = program.pipelines[(color_format, sample_count)] = \
                 create_material_pipeline(self.device, self._vertex, program.module,
-                                         color_format, sample_count, self._layout)
+                                         color_format, sample_count,
+                                         self._layout(program.textures))
             stats.pipelines_compiled += 1
         return pipeline
 

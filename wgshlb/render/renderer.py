@@ -47,6 +47,7 @@ from wgshlb.render.targets import (
     TargetPool,
     read_image,
 )
+from wgshlb.render.textures import TextureCache, material_layout_entries
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import MeshData
 from wgshlb.scene.model import Scene
@@ -127,22 +128,19 @@ class Renderer:
             {"binding": CAMERA_BINDING, "visibility": _STAGES, "buffer": {"type": "uniform"}},
             {"binding": LIGHTS_BINDING, "visibility": _STAGES, "buffer": {"type": "uniform"}},
         ])
-        self._material_layout = self.device.create_bind_group_layout(entries=[
-            {"binding": MATERIAL_BINDING, "visibility": wgpu.ShaderStage.FRAGMENT,
-             "buffer": {"type": "uniform"}},
-        ])
         self._actors_layout = self.device.create_bind_group_layout(entries=[
             {"binding": ACTORS_BINDING, "visibility": wgpu.ShaderStage.VERTEX,
              "buffer": {"type": "read-only-storage"}},
         ])
-        groups = {FRAME_GROUP: frame_layout, MATERIAL_GROUP: self._material_layout,
-                  ACTORS_GROUP: self._actors_layout}
-        pipeline_layout = self.device.create_pipeline_layout(
-            bind_group_layouts=[groups[index] for index in sorted(groups)])
-        self._programs = Programs(self.device, pipeline_layout, isolate=isolate,
+        self._frame_layout = frame_layout
+        # The material group's layout, and so the pipeline layout, per count of textures.
+        self._material_layouts: dict[int, wgpu.GPUBindGroupLayout] = {}
+        self._pipeline_layouts: dict[int, wgpu.GPUPipelineLayout] = {}
+        self._programs = Programs(self.device, self._pipeline_layout, isolate=isolate,
                                   background=background, compiler=compiler)
         self._states = self._programs.states
-        self._materials = MaterialCache(self.device, self._material_layout)
+        self._textures = TextureCache(self.device)
+        self._materials = MaterialCache(self.device, self._material_layout, self._textures)
         self._meshes = MeshCache(self.device)
         self._targets = TargetPool(self.device)
         self._camera_buffer = self.device.create_buffer(size=CAMERA_DTYPE.itemsize, usage=_UNIFORM)
@@ -155,6 +153,23 @@ class Renderer:
         self._actor_buffer, self._actor_group = self._actor_storage(ACTOR_DTYPE.itemsize)
         self._actor_bytes = b""  # what the actor buffer holds
         self._fallback_group: wgpu.GPUBindGroup | None = None
+
+    def _material_layout(self, textures: int) -> wgpu.GPUBindGroupLayout:
+        layout = self._material_layouts.get(textures)
+        if layout is None:
+            layout = self._material_layouts[textures] = self.device.create_bind_group_layout(
+                entries=material_layout_entries(textures))
+        return layout
+
+    def _pipeline_layout(self, textures: int) -> wgpu.GPUPipelineLayout:
+        layout = self._pipeline_layouts.get(textures)
+        if layout is None:
+            groups = {FRAME_GROUP: self._frame_layout,
+                      MATERIAL_GROUP: self._material_layout(textures),
+                      ACTORS_GROUP: self._actors_layout}
+            layout = self._pipeline_layouts[textures] = self.device.create_pipeline_layout(
+                bind_group_layouts=[groups[index] for index in sorted(groups)])
+        return layout
 
     @property
     def isolate(self) -> bool:
@@ -180,6 +195,7 @@ class Renderer:
         """Stop the compile worker and release the cached GPU objects."""
         self._programs.close()
         self._materials.clear()
+        self._textures.clear()
         self._meshes.clear()
         self._targets.clear()
 
@@ -189,9 +205,10 @@ class Renderer:
         return self._programs.wait(timeout)
 
     def gpu_object_counts(self) -> dict[str, int]:
-        """Live cache entries: materials, meshes, shaders (Shader objects seen), programs
-        (distinct GLSL), pipelines, compiles_pending, targets, depth_buffers."""
+        """Live cache entries: materials, meshes, textures, shaders (Shader objects seen),
+        programs (distinct GLSL), pipelines, compiles_pending, targets, depth_buffers."""
         return {"materials": len(self._materials), "meshes": len(self._meshes),
+                "textures": len(self._textures),
                 **self._programs.counts(), **self._targets.counts()}
 
     # --- cached GPU objects ---
@@ -252,7 +269,7 @@ class Renderer:
         if self._fallback_group is None:
             buffer = self.device.create_buffer(size=16, usage=_UNIFORM)
             self._fallback_group = self.device.create_bind_group(
-                layout=self._material_layout,
+                layout=self._material_layout(0),
                 entries=[{"binding": MATERIAL_BINDING, "resource": {"buffer": buffer}}])
         return self._fallback_group
 

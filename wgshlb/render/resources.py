@@ -9,6 +9,7 @@ The finalizers hold the caches' dicts, never the renderer, and are not run at ex
 from __future__ import annotations
 
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,9 @@ from wgshlb.glsl.bindings import MATERIAL_BINDING
 from wgshlb.material import Material
 from wgshlb.render.programs import Program
 from wgshlb.render.stats import FrameStats
+from wgshlb.render.textures import TextureCache, texture_entries
 from wgshlb.scene.meshes import MeshData
+from wgshlb.texture.texture import Texture
 
 _UNIFORM = wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST
 
@@ -35,6 +38,7 @@ class GpuMaterial:
     buffer: wgpu.GPUBuffer
     bind_group: wgpu.GPUBindGroup
     size: int
+    textures: tuple[Texture, ...] = ()  # what the bind group holds beside the buffer
     version: int = -1  # of the values in `buffer`
     # The program this material was last drawn with as its own shader's: what it is drawn
     # with while a newer version of its shader is compiling or broken. `buffer` still
@@ -43,11 +47,15 @@ class GpuMaterial:
 
 
 class MaterialCache:
-    """One uniform buffer and bind group per live Material."""
+    """One uniform buffer and bind group per live Material; its textures come from the
+    shared TextureCache."""
 
-    def __init__(self, device: wgpu.GPUDevice, layout: wgpu.GPUBindGroupLayout) -> None:
+    def __init__(self, device: wgpu.GPUDevice,
+                 layout: Callable[[int], wgpu.GPUBindGroupLayout],
+                 textures: TextureCache) -> None:
         self.device = device
-        self._layout = layout
+        self._layout = layout  # the material group's layout for a count of textures
+        self._textures = textures
         # id(Material) -> its GPU copy. Public for the renderer's per-material fast path
         # (a dict lookup and a version check instead of a call); only this class writes it.
         self.entries: dict[int, GpuMaterial] = {}
@@ -65,15 +73,19 @@ class MaterialCache:
             return gpu
         data = material.tobytes()  # a multiple of 16 bytes, as the copy alignment needs
         size = max(len(data), 16)  # an empty block still needs a bindable buffer
-        if gpu is None or gpu.size != size:
-            buffer = self.device.create_buffer(size=size, usage=_UNIFORM)
-            group = self.device.create_bind_group(layout=self._layout, entries=[
-                {"binding": MATERIAL_BINDING, "resource": {"buffer": buffer}}])
+        textures = tuple(material.textures.values())
+        if gpu is None or gpu.size != size or (upload and gpu.textures != textures):
+            buffer = (gpu.buffer if gpu is not None and gpu.size == size
+                      else self.device.create_buffer(size=size, usage=_UNIFORM))
+            views = [self._textures.binding(t, stats) for t in textures]
+            group = self.device.create_bind_group(layout=self._layout(len(textures)), entries=[
+                {"binding": MATERIAL_BINDING, "resource": {"buffer": buffer}},
+                *texture_entries(views)])
             if gpu is None:
-                gpu = self.entries[id(material)] = GpuMaterial(buffer, group, size)
+                gpu = self.entries[id(material)] = GpuMaterial(buffer, group, size, textures)
                 weakref.finalize(material, self.entries.pop, id(material), None).atexit = False
             else:
-                gpu.buffer, gpu.bind_group, gpu.size = buffer, group, size
+                gpu.buffer, gpu.bind_group, gpu.size, gpu.textures = buffer, group, size, textures
         if upload and data:
             self.device.queue.write_buffer(gpu.buffer, 0, data)
             stats.material_bytes += len(data)

@@ -15,6 +15,8 @@ class FrameStats:
     material_bytes: int = 0
     frame_bytes: int = 0  # camera and lights
     actor_bytes: int = 0
+    texture_bytes: int = 0  # texels uploaded, every mip level
+    textures_uploaded: int = 0  # GPU textures created (one per image, color space, mips)
     actors_drawn: int = 0
     actors_hidden: int = 0
     actors_culled: int = 0
@@ -28,7 +30,7 @@ class FrameStats:
 
     @property
     def bytes_uploaded(self) -> int:
-        return self.material_bytes + self.frame_bytes + self.actor_bytes
+        return self.material_bytes + self.frame_bytes + self.actor_bytes + self.texture_bytes
 
 
 @dataclass

@@ -11,10 +11,11 @@ from wgshlb import files
 from wgshlb.glsl.targets import DEFAULT_TARGET
 from wgshlb.language.cache import ParseCache
 from wgshlb.language.library import Library, load_library
-from wgshlb.material import Material, MaterialValuesError
+from wgshlb.material import Material, MaterialValueError, MaterialValuesError
 from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError, builtin_mesh, load_obj
 from wgshlb.scene.model import Actor
 from wgshlb.scene.scene_file import SceneFile
+from wgshlb.texture.texture import TextureValueError, default_problems, texture_value
 
 # Scenes are drawn through the default (vulkan) target: its template names are reserved.
 SCENE_RULES = DEFAULT_TARGET.language_rules
@@ -58,8 +59,12 @@ def scene_library(file: SceneFile, cache: ParseCache | None = None,
     return library
 
 
-def build_materials(file: SceneFile, library: Library) -> dict[str, Material]:
+def build_materials(file: SceneFile, library: Library,
+                    root: Path | None = None) -> dict[str, Material]:
+    """The scene's materials. A shader's default image that cannot be used is an error at
+    its .shlb line; a scene's texture values are taken relative to the scene file."""
     materials: dict[str, Material] = {}
+    checked: set[str] = set()
     for name, spec in file.scene.materials.items():
         shader = library.shaders.get(spec.shader)
         if shader is None:
@@ -68,9 +73,23 @@ def build_materials(file: SceneFile, library: Library) -> dict[str, Material]:
                        f"materials.{name}.shader: unknown shader '{spec.shader}' "
                        f"(the library has: {known})")
             continue
-        material = Material(shader)
+        if shader.name not in checked:
+            checked.add(shader.name)
+            file.diagnostics += default_problems(shader, root)
         try:
-            material.update(spec.values)  # as a whole: any key order, defaults included
+            material = Material(shader)
+        except MaterialValueError:  # a default image: reported at its .shlb line above
+            continue
+        values = dict(spec.values)
+        for key, texture in material.textures.items():
+            if key in values:
+                try:
+                    values[key] = texture_value(values[key], texture, file.folder, root)
+                except TextureValueError as error:
+                    file.error(("materials", name, key), f"materials.{name}.{key}: {error}")
+                    del values[key]
+        try:
+            material.update(values)  # as a whole: any key order, defaults included
         except MaterialValuesError as error:
             for key, problem in error.errors.items():
                 reason = problem.args[0] if isinstance(problem, KeyError) else problem.reason
@@ -102,12 +121,19 @@ def load_mesh(folder: Path, kind: str, tessellation: int | None,
 
 def _mesh(file: SceneFile, kind: str, tessellation: int | None, index: int,
           cache: dict[str, MeshData], root: Path | None = None) -> tuple[str, MeshData] | None:
-    """The actor's mesh and its key, or None after an error at the actor's mesh key."""
+    """The actor's mesh and its key, or None after an error at the actor's mesh key. A
+    mesh's warnings (an OBJ without texture coordinates) are reported at the first actor
+    that loads it."""
+    known = len(cache)
     try:
-        return load_mesh(file.folder, kind, tessellation, cache, root)
+        key, mesh = load_mesh(file.folder, kind, tessellation, cache, root)
     except MeshError as error:
         file.error(("actors", index, "mesh"), f"actors[{index}].mesh: {error}")
         return None
+    if len(cache) > known:  # loaded now, not shared with an earlier actor
+        for warning in mesh.warnings:
+            file.warn(("actors", index, "mesh"), f"actors[{index}].mesh: {warning}")
+    return key, mesh
 
 
 def render_actor(actor: Actor, mesh_key: str, mesh: MeshData, material: Material) -> RenderActor:
@@ -121,7 +147,7 @@ def build_scene(file: SceneFile, cache: ParseCache | None = None,
     """Everything the renderer needs; raises DiagnosticError listing every problem. With
     a root, every path the scene names must resolve inside it."""
     library = scene_library(file, cache, root)
-    materials = build_materials(file, library)
+    materials = build_materials(file, library, root)
     meshes: dict[str, MeshData] = {}
     actors: list[RenderActor] = []
     for index, actor in enumerate(file.scene.actors):

@@ -3,6 +3,7 @@ property values in the form a scene file writes them."""
 
 from __future__ import annotations
 
+import os
 import re
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
@@ -26,6 +27,7 @@ from wgshlb.scene.model import (
     MaterialSpec,
     Scene,
 )
+from wgshlb.texture.texture import Sampling, Texture
 
 KeyPath = tuple[str | int, ...]
 _TABLE_ARRAY = re.compile(r"\[\[\s*([^\]]+?)\s*\]\]")
@@ -70,15 +72,22 @@ class SceneFile:
     source: SourceFile
     locator: KeyLocator
     diagnostics: list[Diagnostic] = field(default_factory=list)
+    warnings: list[Diagnostic] = field(default_factory=list)  # reported, not refused
 
     @property
     def folder(self) -> Path:
         return Path(self.source.path).resolve().parent
 
-    def error(self, path: KeyPath, message: str) -> None:
+    def _at(self, path: KeyPath, message: str, severity: str) -> Diagnostic:
         line, col = self.locator.find(path)
-        self.diagnostics.append(Diagnostic(self.source.path, line, col, message,
-                                           source_line=self.source.line_text(line)))
+        return Diagnostic(self.source.path, line, col, message, severity,
+                          source_line=self.source.line_text(line))
+
+    def error(self, path: KeyPath, message: str) -> None:
+        self.diagnostics.append(self._at(path, message, "error"))
+
+    def warn(self, path: KeyPath, message: str) -> None:
+        self.warnings.append(self._at(path, message, "warning"))
 
     def raise_errors(self) -> None:
         if self.diagnostics:
@@ -375,3 +384,19 @@ def toml_value(prop_type: PropertyType, stored: np.ndarray,
         return [walk(v) for v in value] if isinstance(value, list) else leaf(value)
 
     return walk(np.asarray(stored).reshape(prop_type.shape).tolist())
+
+
+def texture_toml(texture: Texture, folder: Path) -> str | dict:
+    """A texture in the scene-file form: its file relative to `folder` (the scene's), as
+    a string, or a table with the settings that differ from a file's defaults (sRGB,
+    linear with mipmaps, repeat). ValueError for a texture that has no file."""
+    if texture.path is None:
+        raise ValueError(f"a texture made from {texture.image.source} has no file to save")
+    file = Path(os.path.relpath(texture.path, folder)).as_posix()
+    default = Sampling()
+    settings = {key: value for key, value, usual in (
+        ("filter", texture.sampling.filter, default.filter),
+        ("wrap", texture.sampling.wrap, default.wrap),
+        ("srgb", texture.srgb, True),
+        ("mipmaps", texture.sampling.mipmaps, default.mipmaps)) if value != usual}
+    return {"file": file, **settings} if settings else file

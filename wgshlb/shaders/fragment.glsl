@@ -1,6 +1,7 @@
 #version 450
 //@include frame_blocks.glsl
 //@insert material
+//@insert textures
 //@include fragment_inputs.glsl
 //@include lighting.glsl
 //@insert methods

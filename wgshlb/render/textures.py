@@ -1,0 +1,119 @@
+"""The GPU side of texture properties: one texture per image (and color space and mip
+choice), shared by every material that names it; one sampler per Sampling; and the
+material group's layout for each count of textures.
+
+Images are uploaded bottom row first, so texture coordinates follow OpenGL's convention
+((0, 0) is the picture's bottom-left corner, as OBJ files mean it). A texture lives while
+its Image object does (a finalizer drops it, as meshes are dropped).
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+import wgpu
+
+from wgshlb.glsl.bindings import MATERIAL_BINDING, sampler_binding, texture_binding
+from wgshlb.render.stats import FrameStats
+from wgshlb.texture.images import Image, mip_chain
+from wgshlb.texture.texture import Sampling, Texture
+
+_ADDRESS_MODES = {"repeat": "repeat", "clamp": "clamp-to-edge", "mirror": "mirror-repeat"}
+_TEXEL_BYTES = 4  # RGBA8
+
+
+def material_layout_entries(textures: int) -> list[dict]:
+    """The material group: its uniform block, then each texture with its sampler."""
+    entries: list[dict] = [{"binding": MATERIAL_BINDING, "visibility": wgpu.ShaderStage.FRAGMENT,
+                            "buffer": {"type": "uniform"}}]
+    for index in range(textures):
+        entries.append({"binding": texture_binding(index),
+                        "visibility": wgpu.ShaderStage.FRAGMENT,
+                        "texture": {"sample_type": "float", "view_dimension": "2d"}})
+        entries.append({"binding": sampler_binding(index),
+                        "visibility": wgpu.ShaderStage.FRAGMENT,
+                        "sampler": {"type": "filtering"}})
+    return entries
+
+
+def texture_entries(views: list[tuple[wgpu.GPUTextureView, wgpu.GPUSampler]]) -> list[dict]:
+    """The bind group entries of a material's textures, in declaration order."""
+    entries = []
+    for index, (view, sampler) in enumerate(views):
+        entries.append({"binding": texture_binding(index), "resource": view})
+        entries.append({"binding": sampler_binding(index), "resource": sampler})
+    return entries
+
+
+def _drop_image(views: dict[tuple[int, bool, bool], wgpu.GPUTextureView], watched: set[int],
+                image_id: int) -> None:
+    """An Image died: its GPU textures go. The finalizer holds the cache's containers, not
+    the cache, so a closed renderer's textures are not kept by an image still cached."""
+    watched.discard(image_id)
+    for key in [k for k in views if k[0] == image_id]:
+        del views[key]
+
+
+class TextureCache:
+    """GPU textures by (Image, sRGB, mipmaps) and samplers by Sampling."""
+
+    def __init__(self, device: wgpu.GPUDevice) -> None:
+        self.device = device
+        self._views: dict[tuple[int, bool, bool], wgpu.GPUTextureView] = {}
+        self._watched: set[int] = set()  # ids of the Images with a finalizer
+        self._samplers: dict[Sampling, wgpu.GPUSampler] = {}
+
+    def binding(self, texture: Texture, stats: FrameStats,
+                ) -> tuple[wgpu.GPUTextureView, wgpu.GPUSampler]:
+        return self.view(texture.image, texture.srgb, texture.sampling.mipmaps, stats), \
+            self.sampler(texture.sampling)
+
+    def view(self, image: Image, srgb: bool, mipmaps: bool, stats: FrameStats,
+             ) -> wgpu.GPUTextureView:
+        key = (id(image), srgb, mipmaps)
+        view = self._views.get(key)
+        if view is None:
+            view = self._views[key] = self._upload(image, srgb, mipmaps, stats)
+            if id(image) not in self._watched:
+                self._watched.add(id(image))
+                weakref.finalize(image, _drop_image, self._views, self._watched,
+                                 id(image)).atexit = False
+        return view
+
+    def _upload(self, image: Image, srgb: bool, mipmaps: bool,
+                stats: FrameStats) -> wgpu.GPUTextureView:
+        levels = mip_chain(image.pixels, srgb) if mipmaps else [image.pixels]
+        texture = self.device.create_texture(
+            size=(image.width, image.height, 1), mip_level_count=len(levels),
+            format="rgba8unorm-srgb" if srgb else "rgba8unorm",
+            usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
+            label=image.source)
+        for level, pixels in enumerate(levels):
+            height, width = pixels.shape[:2]
+            data = np.ascontiguousarray(pixels[::-1])  # bottom row first: OpenGL's (0, 0)
+            self.device.queue.write_texture(
+                {"texture": texture, "mip_level": level, "origin": (0, 0, 0)}, data,
+                {"offset": 0, "bytes_per_row": width * _TEXEL_BYTES, "rows_per_image": height},
+                (width, height, 1))
+            stats.texture_bytes += data.nbytes
+        stats.textures_uploaded += 1
+        return texture.create_view()
+
+    def sampler(self, sampling: Sampling) -> wgpu.GPUSampler:
+        sampler = self._samplers.get(sampling)
+        if sampler is None:
+            mode = _ADDRESS_MODES[sampling.wrap]
+            sampler = self._samplers[sampling] = self.device.create_sampler(
+                address_mode_u=mode, address_mode_v=mode, mag_filter=sampling.filter,
+                min_filter=sampling.filter, mipmap_filter=sampling.filter,
+                label=f"{sampling.filter} {sampling.wrap}")
+        return sampler
+
+    def __len__(self) -> int:
+        return len(self._views)
+
+    def clear(self) -> None:
+        self._views.clear()
+        self._watched.clear()
+        self._samplers.clear()
