@@ -7,6 +7,7 @@ import contextlib
 import copy
 import tempfile
 import tomllib
+from dataclasses import asdict, astuple
 from pathlib import Path
 
 import numpy as np
@@ -16,14 +17,16 @@ from conftest import ROOT, require_adapter
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from wgshlb.diagnostics import Diagnostic, at
+from wgshlb.diagnostics import Diagnostic, SourceFile, at
 from wgshlb.language.library import Library
 from wgshlb.language.model import Shader
 from wgshlb.language.types import PropertyType
 from wgshlb.material import Material, MaterialValueError, MaterialValuesError
+from wgshlb.render.frame_data import lights_record, lights_sent
 from wgshlb.render.renderer import Renderer
 from wgshlb.scene.build import build_scene
-from wgshlb.scene.scene_file import load_scene
+from wgshlb.scene.model import MAX_LIGHTS, Camera, Light, Scene
+from wgshlb.scene.scene_file import load_scene, parse_scene
 from wgshlb.session import Session, SessionError
 from wgshlb.texture.texture import Texture
 
@@ -765,3 +768,302 @@ def test_an_edit_group_refuses_undo_save_and_reload(demo: Session, tmp_path: Pat
             with pytest.raises(RuntimeError, match="inside the edit 'drag'"):
                 refused()
     assert demo.undo_labels == ["drag"]
+
+
+
+# --- camera and light edits: the scene file's rules, undo, save, the frame ---
+
+
+def toml_table(model: Camera | Light) -> dict:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(model).items()}
+
+
+def scene_file_problems(data: dict) -> tuple[str, Scene]:
+    """The scene file's messages for `data` written as TOML, joined as a SessionError
+    joins them, and the scene the file reads."""
+    file = parse_scene(SourceFile("scene.toml", tomli_w.dumps(data)))
+    return "; ".join(d.message for d in file.diagnostics), file.scene
+
+
+INF, NAN = float("inf"), float("nan")
+# (changes, accepted) against the demo's camera: fov 30, position [0, 1, 9], far 100.
+CAMERA_CASES = [
+    ({"projection": "parallel"}, True), ({"projection": "fish"}, False),
+    ({"projection": 3}, False),
+    ({"fov": 60}, True), ({"fov": 179.5}, True), ({"fov": 180}, False), ({"fov": 200}, False),
+    ({"fov": 0}, False), ({"fov": -5.0}, False), ({"fov": "wide"}, False),
+    ({"fov": True}, False), ({"fov": NAN}, False), ({"fov": 1e39}, False),
+    ({"projection": "parallel", "fov": 200}, True),  # the limit is perspective's
+    ({"height": 3.5}, True), ({"height": 0}, False), ({"height": -1}, False),
+    ({"position": [1, 2, 3]}, True), ({"position": 2}, True), ({"position": [1, 2]}, False),
+    ({"position": [0, INF, 0]}, False), ({"position": "here"}, False),
+    ({"position": [0, 0, 0]}, False),  # the target
+    ({"target": [0, 1, 0]}, True), ({"target": [0, 1, 9]}, False),
+    ({"up": [1, 0, 0]}, True), ({"up": [[1, 0, 0]]}, False), ({"up": [1, 0, 0, 0]}, False),
+    ({"near": 0.5}, True), ({"near": 0}, False), ({"near": 200}, False),
+    ({"far": 50}, True), ({"far": 0.05}, False), ({"far": -1}, False), ({"far": "x"}, False),
+    ({"fov": "x", "far": -1}, False), ({"zoom": 2}, False),
+]
+# (changes, accepted) against the demo's second light, a spot.
+LIGHT_CASES = [
+    ({"type": "directional"}, True), ({"type": "laser"}, False), ({"type": 1}, False),
+    ({"color": [0.5, 0.5, 0.5]}, True), ({"color": 0.25}, True), ({"color": [1, 0]}, False),
+    ({"color": "red"}, False), ({"color": [1, NAN, 0]}, False),
+    ({"position": [1, 2, 3]}, True), ({"position": [1, 2]}, False),
+    ({"direction": [0, -1, 0]}, True), ({"direction": "down"}, False),
+    ({"falloff": "quadratic"}, True), ({"falloff": "cubic"}, False),
+    ({"range": 10}, True), ({"range": "far"}, False), ({"range": INF}, False),
+    ({"angle": 30}, True), ({"angle": True}, False),
+    ({"on": False}, True), ({"on": 0}, False), ({"on": "no"}, False),
+    ({"brightness": 1}, False), ({"type": "laser", "color": [1, 0], "on": 1}, False),
+]
+
+
+def test_camera_fields_follow_the_scene_files_rule(demo: Session) -> None:
+    """Each value is also written into a scene file: the file reads the camera the session
+    now has, or refuses it with the message of the SessionError."""
+    camera = demo.scene.camera
+    for changes, accepted in CAMERA_CASES:
+        before = astuple(camera)
+        problems, scene = scene_file_problems({"camera": {**toml_table(camera), **changes}})
+        if accepted:
+            demo.set_camera(**changes)
+            assert not problems and astuple(camera) == astuple(scene.camera), changes
+            assert demo.undo_labels == [f"set camera {', '.join(changes)}"]
+            assert demo.undo() and astuple(camera) == before
+        else:
+            with pytest.raises(SessionError) as refused:
+                demo.set_camera(**changes)
+            assert problems and str(refused.value) == problems, changes
+            assert astuple(camera) == before and demo.undo_labels == []
+    assert demo.scene.camera is camera and not demo.has_unsaved_changes
+    with pytest.raises(SessionError, match=r"^camera\.fov: must be below 180 degrees, "
+                                           r"got 200\.0$"):
+        demo.set_camera(fov=200)
+
+
+def test_light_fields_follow_the_scene_files_rule(demo: Session) -> None:
+    light = demo.scene.lights[1]
+    for changes, accepted in LIGHT_CASES:
+        before = astuple(light)
+        problems, scene = scene_file_problems({"lights": [
+            toml_table(demo.scene.lights[0]), {**toml_table(light), **changes}]})
+        if accepted:
+            demo.set_light(1, **changes)
+            assert not problems and astuple(light) == astuple(scene.lights[1]), changes
+            assert demo.undo() and astuple(light) == before
+        else:
+            with pytest.raises(SessionError) as refused:
+                demo.set_light(1, **changes)
+            assert problems.startswith("lights[1].") and str(refused.value) == problems
+            assert astuple(light) == before and demo.undo_labels == []
+    demo.set_light(1, color=[0.5, 0.5, 0.5])  # 3 components get alpha 1
+    assert light.color == (0.5, 0.5, 0.5, 1.0)
+    # A new light is read as the next [[lights]] table of a file.
+    lights = [toml_table(lt) for lt in demo.scene.lights]
+    for changes in [{"type": "laser"}, {"color": [1, 0]}, {"range": "far", "on": 0}]:
+        problems, _ = scene_file_problems({"lights": [*lights, changes]})
+        with pytest.raises(SessionError) as refused:
+            demo.add_light(**changes)
+        assert problems.startswith("lights[2].") and str(refused.value) == problems
+    assert len(demo.scene.lights) == 2 and demo.undo_labels == ["set light 1 color"]
+
+
+def test_a_light_index_must_name_a_light(demo: Session) -> None:
+    state = copy.deepcopy(demo.scene)
+    for index in (2, 5, -1, "0", True, None):
+        message = rf"^no light {index!r} \(the scene has 2\)$"
+        with pytest.raises(SessionError, match=message):
+            demo.set_light(index, on=False)
+        with pytest.raises(SessionError, match=message):
+            demo.remove_light(index)
+    assert demo.scene == state and demo.undo_labels == []
+
+
+def test_camera_and_light_edits_undo_and_redo_exactly(demo: Session) -> None:
+    camera, lights = demo.scene.camera, demo.scene.lights
+    point, spot = lights
+    states = [(astuple(camera), [astuple(lt) for lt in lights])]
+    demo.set_camera(position=[-0.0, 2.5, 7.0], fov=35.5, up=[0, 1, 0.1])
+    demo.set_light(0, on=False, color=[0.3, 0.2, 0.1])
+    demo.set_light(1, type="point", range=12.5)
+    index = demo.add_light("directional", direction=[0, -1, 0], color=[0.1, 0.1, 0.1, 0.5])
+    assert index == 2 and lights[2].type == "directional" and lights[2].on
+    added = lights[2]
+    demo.remove_light(0)
+    assert demo.undo_labels == ["set camera position, fov, up", "set light 0 on, color",
+                                "set light 1 type, range", "add directional light",
+                                "remove light 0"]
+    assert lights == [spot, added] and spot.type == "point"
+    after = (astuple(camera), [astuple(lt) for lt in lights])
+    assert after[0][3][0].hex() == "-0x0.0p+0"  # -0.0 kept as given
+    while demo.undo():
+        pass
+    assert (astuple(camera), [astuple(lt) for lt in lights]) == states[0]
+    assert demo.scene.camera is camera and demo.scene.lights is lights
+    assert lights[0] is point and lights[1] is spot
+    assert not demo.has_unsaved_changes
+    while demo.redo():
+        pass
+    assert (astuple(camera), [astuple(lt) for lt in lights]) == after
+    assert lights[0] is spot and lights[1] is added
+    assert demo.has_unsaved_changes
+
+
+def test_remove_then_undo_brings_the_light_back_at_its_index(demo: Session) -> None:
+    lights = demo.scene.lights
+    demo.add_light(position=[0, 3, 0])
+    first, middle, last = lights
+    demo.remove_light(1)
+    assert lights == [first, last]
+    assert demo.undo() and lights == [first, middle, last]
+    assert lights[1] is middle
+    assert demo.redo() and lights == [first, last]
+
+
+def test_an_orbit_is_one_step_and_copies_nothing(demo: Session,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    camera = demo.scene.camera
+    before = astuple(camera)
+
+    def refused(value: object, memo: object = None) -> object:
+        raise AssertionError("an orbit deep-copied something")
+
+    with demo.edit("orbit"):
+        monkeypatch.setattr(copy, "deepcopy", refused)
+        for angle in np.linspace(0, np.pi, 100):
+            demo.set_camera(position=[9 * np.sin(angle), 1.0, 9 * np.cos(angle)])
+        monkeypatch.undo()
+    assert demo.undo_labels == ["orbit"]
+    end = camera.position
+    assert end == pytest.approx((0.0, 1.0, -9.0))
+    assert demo.undo() and astuple(camera) == before
+    assert demo.redo() and camera.position == end
+
+
+def test_equal_writes_add_no_step(demo: Session) -> None:
+    demo.set_camera(fov=30)  # 30.0 already
+    demo.set_camera(position=[0, 1, 9], projection="perspective")
+    demo.set_camera()
+    demo.set_light(0, on=True, color=[0.9, 0.9, 0.9])  # alpha 1, as it has
+    demo.set_light(1, angle=40, falloff="constant")
+    with demo.edit("orbit"):  # moved and back: nothing changed
+        demo.set_camera(position=[1, 1, 9])
+        demo.set_camera(position=[0, 1, 9])
+    assert demo.undo_labels == [] and not demo.has_unsaved_changes
+
+
+def test_camera_and_lights_save_and_load(demo: Session, tmp_path: Path) -> None:
+    demo.set_camera(projection="parallel", height=4.5, position=[3, 2, 1], near=0.25, far=30)
+    demo.set_light(1, on=False, color=[0.2, 0.4, 0.6])
+    demo.remove_light(0)
+    for _ in range(MAX_LIGHTS + 1):  # more than are sent: the scene keeps them all
+        demo.add_light("spot", angle=25.5, falloff="linear")
+    assert demo.has_unsaved_changes
+    saved_and_loaded(demo, tmp_path)
+    loaded = load_scene(tmp_path / "saved.toml").scene
+    assert loaded.camera == demo.scene.camera and loaded.lights == demo.scene.lights
+    assert len(loaded.lights) == MAX_LIGHTS + 2 and not loaded.lights[0].on
+    demo.undo()
+    assert demo.has_unsaved_changes
+    demo.redo()
+    assert not demo.has_unsaved_changes
+
+
+def test_the_lights_sent_follow_the_edits(tmp_path: Path) -> None:
+    """Without lights the scene has Ds's default at the camera; an added light replaces
+    it, and removing the last one brings it back. Lights that are all off send none."""
+    session = Session.open(one_shader_scene(tmp_path, shader_text("        color c")))
+    scene = session.scene
+    assert scene.lights == [] and lights_sent(scene) == [Light(position=(0.0, 0.0, 5.0))]
+    session.add_light("directional", direction=[0, 0, -1])
+    assert lights_sent(scene) == [scene.lights[0]]
+    session.set_light(0, on=False)
+    assert lights_sent(scene) == []
+    session.remove_light(0)
+    assert lights_sent(scene) == [Light(position=(0.0, 0.0, 5.0))]
+    for _ in range(MAX_LIGHTS + 2):
+        session.add_light()
+    session.set_light(0, on=False)
+    assert lights_sent(scene) == scene.lights[1:MAX_LIGHTS + 1]
+
+
+def test_a_light_turned_off_uploads_new_light_bytes(renderer: Renderer, demo: Session) -> None:
+    def frame() -> tuple[int, int]:
+        stats = renderer.render(demo.scene, demo.actors, 48, 20).stats
+        return stats.frame_bytes, stats.lights_sent
+
+    identity = np.identity(4)
+    frame()
+    assert frame() == (0, 2)  # nothing changed: nothing uploaded
+    lit = lights_record(demo.scene, identity).tobytes()
+    demo.set_light(0, on=False)
+    uploaded, sent = frame()
+    assert uploaded > 0 and sent == 1
+    assert lights_record(demo.scene, identity).tobytes() != lit
+    assert frame() == (0, 1)
+    demo.undo()
+    assert frame()[0] > 0 and lights_record(demo.scene, identity).tobytes() == lit
+    demo.set_camera(fov=50)
+    assert frame()[0] > 0
+
+
+def random_view_edit(session: Session, data: st.DataObject) -> str:
+    """One random camera or light edit, often a refused one; returns its kind."""
+    number = st.floats(-1, 200, allow_nan=False) | st.sampled_from([0, "x", True, INF])
+    camera = st.fixed_dictionaries({}, optional={
+        "projection": st.sampled_from(["perspective", "parallel", "fish"]), "fov": number,
+        "height": number, "position": VECTOR, "target": VECTOR | st.just([0, 0, 0]),
+        "up": VECTOR, "near": number, "far": number})
+    light = st.fixed_dictionaries({}, optional={
+        "type": st.sampled_from(["directional", "point", "spot", "laser"]),
+        "color": VECTOR | st.just("red"), "position": VECTOR, "direction": VECTOR,
+        "falloff": st.sampled_from(["constant", "linear", "quadratic", "cubic"]),
+        "range": number, "angle": number, "on": st.booleans() | st.just(0)})
+    index = st.integers(-1, len(session.scene.lights))
+    kind = data.draw(st.sampled_from(["camera", "orbit", "light", "add light",
+                                      "remove light"]))
+    event(kind)
+    if kind == "camera":
+        session.set_camera(**data.draw(camera))
+    elif kind == "orbit":
+        with session.edit("orbit"):
+            for _ in range(data.draw(st.integers(1, 4))):
+                with contextlib.suppress(SessionError):
+                    session.set_camera(position=data.draw(VECTOR))
+    elif kind == "light":
+        session.set_light(data.draw(index), **data.draw(light))
+    elif kind == "add light":
+        changes = data.draw(light)
+        session.add_light(changes.pop("type", "point"), **changes)
+    else:
+        session.remove_light(data.draw(index))
+    return kind
+
+
+def view_snapshot(session: Session) -> tuple:
+    return (snapshot(session), id(session.scene.camera), id(session.scene.lights),
+            [id(lt) for lt in session.scene.lights])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_camera_and_light_edits_undo_among_the_others(kinds_scene: Path,
+                                                      data: st.DataObject) -> None:
+    session = Session.open(kinds_scene)
+    states = [view_snapshot(session)]
+    for _ in range(data.draw(st.integers(1, 16), label="edits")):
+        steps = len(session.undo_labels)
+        edit = random_view_edit if data.draw(st.booleans()) else random_edit
+        with contextlib.suppress(*REFUSED):
+            edit(session, data)
+        if len(session.undo_labels) == steps + 1:
+            states.append(view_snapshot(session))
+        else:  # refused or equal: nothing may have changed
+            assert len(session.undo_labels) == steps and view_snapshot(session) == states[-1]
+    for earlier in reversed(states[:-1]):
+        assert session.undo() and view_snapshot(session) == earlier
+    for later in states[1:]:
+        assert session.redo() and view_snapshot(session) == later
+    with tempfile.TemporaryDirectory() as folder:
+        saved_and_loaded(session, Path(folder))

@@ -7,11 +7,11 @@ is drawn.
 
 Edits (`set_value`, `set_shader`, `assign`, `add_material`, `remove_material`,
 `rename_material`, `add_actor`, `remove_actor`, `rename_actor`, `move_actor`,
-`set_visible`):
+`set_visible`, `set_camera`, `set_light`, `add_light`, `remove_light`):
 - A refused edit raises and changes nothing. An unknown name is a KeyError. A value a
   property does not take is a MaterialValueError (MaterialValuesError for
   `add_material`'s values). Any other refusal (a name in use, a material still used, a
-  bad mesh or vector) is a SessionError.
+  bad mesh or vector, a camera or light value, no light at an index) is a SessionError.
 - Each completed edit that changed something is one undo step. An edit that changed
   nothing, such as a value written again or a refused edit, adds no step.
 - `with session.edit("drag Shine"):` makes every edit inside one step, so a slider drag
@@ -25,6 +25,20 @@ Edits (`set_value`, `set_shader`, `assign`, `add_material`, `remove_material`,
   The renderer keys its GPU objects by Material identity and uploads by
   `Material.version`, so it needs no change. Versions only grow, so undone bytes are
   uploaded again.
+
+The camera and the lights: `set_camera`, `set_light` and `add_light` take fields by the
+rules of a scene file's [camera] and [[lights]] tables: both read through
+`scene_file.read_camera` and `read_light`, so a refusal is a SessionError with the
+message the scene file gives for that value, naming the field (`camera.fov: ...`,
+`lights[1].color: ...`; every problem of the call, joined by "; "). A field not given
+keeps its value, and the checks across fields judge the camera that results. The
+Camera and each Light are changed in place: undo writes the earlier values back into
+the same objects, and a removed light comes back as the same object at its index. The
+scene may hold any number of lights, on or off; the renderer sends the first MAX_LIGHTS
+that are on (`frame_data.lights_sent`). A scene without lights is lit by Ds's default,
+a white point light at the camera: adding a light replaces that default and removing
+the last one brings it back, while a scene whose lights are all off gets no light but
+the ambient.
 
 Values in the scene model: each material's `MaterialSpec.values` is rewritten after an
 edit of that material. It is written in declaration order and in the natural TOML form
@@ -72,8 +86,9 @@ import os
 import weakref
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -94,13 +109,22 @@ from wgshlb.scene.build import (
     render_actor,
 )
 from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError
-from wgshlb.scene.model import Actor, MaterialSpec, Scene
-from wgshlb.scene.scene_file import load_scene, save_scene, texture_toml, toml_value
+from wgshlb.scene.model import Actor, Camera, Light, MaterialSpec, Scene
+from wgshlb.scene.scene_file import (
+    Report,
+    load_scene,
+    read_camera,
+    read_light,
+    save_scene,
+    texture_toml,
+    toml_value,
+)
 from wgshlb.texture.texture import Texture, TextureValueError, default_problems, texture_value
 
 ShaderCheck = Callable[[Shader], list[Diagnostic]]
 ActorRef = int | str  # an index into `actors`, or an actor's name
 Vec3 = tuple[float, float, float]
+_Read = TypeVar("_Read")
 
 _VEC3 = PropertyType(TYPES["vec3"])
 # A material name is a TOML table key ([materials.NAME]): these characters would need
@@ -167,6 +191,18 @@ def _same(a: object, b: object) -> bool:
     if isinstance(a, str | int | bool | type(None)):
         return a == b
     return a is b
+
+
+def _fields_of(model: Camera | Light) -> tuple:
+    """A camera's or light's field values, in order. They are strings, numbers and tuples,
+    none of them changed in place, so the tuple is a record without any copy."""
+    return tuple(getattr(model, f.name) for f in fields(model))
+
+
+def _set_fields(model: Camera | Light, record: object) -> None:
+    assert isinstance(record, tuple)
+    for f, value in zip(fields(model), record, strict=True):
+        setattr(model, f.name, value)
 
 
 def _rebased_textures(values: Mapping[str, object], shader: Shader,
@@ -373,6 +409,17 @@ class Session:
             self.scene.materials[name] = spec
         self.actors[:] = [drawn for _, drawn in record.actors]
         self.scene.actors[:] = [model for model, _ in record.actors]
+
+    def _touch_fields(self, model: Camera | Light) -> None:
+        self._touch(("fields", id(model)), lambda: _fields_of(model),
+                    lambda record: _set_fields(model, record))
+
+    def _touch_lights(self) -> None:
+        def apply(record: object) -> None:
+            assert isinstance(record, tuple)
+            self.scene.lights[:] = record  # in place: whoever holds the list sees it
+
+        self._touch(("lights",), lambda: tuple(self.scene.lights), apply)
 
     # --- looking things up ---
 
@@ -596,6 +643,63 @@ class Session:
             raise SessionError(f"{owner}.{key}: {error}") from None
         return (float(x), float(y), float(z))
 
+    # --- camera and light edits ---
+
+    def set_camera(self, **changes: object) -> None:
+        """Set any of the camera's fields (projection, fov, height, position, target, up,
+        near, far) by the scene file's [camera] rule; each is checked before any is
+        written. Cheap enough to call on every step of an orbit inside one edit."""
+        camera = self.scene.camera
+        checked = self._checked(lambda report: read_camera(changes, report, camera))
+        with self.edit(f"set camera {', '.join(changes)}"):
+            self._touch_fields(camera)
+            _set_fields(camera, _fields_of(checked))
+
+    def set_light(self, index: int, **changes: object) -> None:
+        """Set any of a light's fields (type, color, position, direction, falloff, range,
+        angle, on) by the scene file's [[lights]] rule; each is checked before any is
+        written."""
+        light = self.light(index)
+        checked = self._checked(lambda report: read_light(changes, report, index, light))
+        with self.edit(f"set light {index} {', '.join(changes)}"):
+            self._touch_fields(light)
+            _set_fields(light, _fields_of(checked))
+
+    def add_light(self, type: str = "point", **changes: object) -> int:
+        """A new light at the end, from Light()'s defaults and the fields given (the
+        scene file's rule); returns its index. Any number may be added: the renderer
+        sends the first MAX_LIGHTS that are on."""
+        index = len(self.scene.lights)
+        light = self._checked(lambda report: read_light({"type": type, **changes}, report,
+                                                        index))
+        with self.edit(f"add {type} light"):
+            self._touch_lights()
+            self.scene.lights.append(light)
+        return index
+
+    def remove_light(self, index: int) -> None:
+        self.light(index)
+        with self.edit(f"remove light {index}"):
+            self._touch_lights()
+            del self.scene.lights[index]
+
+    def light(self, index: int) -> Light:
+        """The scene model's light at `index` (0 up to the count; no index from the end,
+        so that messages name the light as the scene file does)."""
+        count = len(self.scene.lights)
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < count:
+            raise SessionError(f"no light {index!r} (the scene has {count})")
+        return self.scene.lights[index]
+
+    @staticmethod
+    def _checked(read: Callable[[Report], _Read]) -> _Read:
+        """What `read` makes, or a SessionError with every problem it reported."""
+        problems: list[str] = []
+        made = read(lambda path, message: problems.append(message))
+        if problems:
+            raise SessionError("; ".join(problems))
+        return made
+
     # --- the scene model's values ---
 
     def _scene_texture(self, material: Material, name: str, value: object) -> Texture:
@@ -658,7 +762,9 @@ class Session:
 
     # --- reloading shader files ---
 
-    def _scene_shader_files(self) -> list[Path]:
+    def shader_files(self) -> list[Path]:
+        """The .shlb files the scene's `shaders` entries name now (what an editor
+        watches); entries that cannot be read are left out."""
         found: list[Path] = []
         for entry in self.scene.shaders:
             try:
@@ -699,7 +805,7 @@ class Session:
         inside an open edit (a drag): reload after it."""
         self._outside_edit("reload")
         target = os.path.realpath(path)
-        scene_files = [f for f in self._scene_shader_files() if os.path.realpath(f) == target]
+        scene_files = [f for f in self.shader_files() if os.path.realpath(f) == target]
         if not scene_files:
             raise KeyError(f"{path} is not one of this scene's shader files (its shaders: "
                            f"{', '.join(self.scene.shaders)})")

@@ -1,11 +1,13 @@
 """Scene files in TOML: loading with errors at file:line:col, saving losslessly, and
-property values in the form a scene file writes them."""
+property values in the form a scene file writes them. The rules for a camera and a light
+(`read_camera`, `read_light`) also judge the Session's camera and light edits."""
 
 from __future__ import annotations
 
 import os
 import re
 import tomllib
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -30,6 +32,9 @@ from wgshlb.scene.model import (
 from wgshlb.texture.texture import Sampling, Texture
 
 KeyPath = tuple[str | int, ...]
+# Where a problem is and its message: a scene file makes it an error at that key, a
+# Session collects the messages into a SessionError.
+Report = Callable[[KeyPath, str], None]
 _TABLE_ARRAY = re.compile(r"\[\[\s*([^\]]+?)\s*\]\]")
 _TABLE = re.compile(r"\[\s*([^\]]+?)\s*\]")
 _KEY = re.compile(r"(\"[^\"]+\"|[\w-]+)\s*=")
@@ -103,13 +108,14 @@ def _name(path: KeyPath) -> str:
 
 
 class _Reader:
-    """Typed reads of one table's values, each failure an error at its key."""
+    """Typed reads of one table's values, each failure reported at its key; a refused
+    value reads as the default."""
 
-    def __init__(self, file: SceneFile, table: dict, path: KeyPath) -> None:
-        self.file, self.table, self.path = file, table, path
+    def __init__(self, report: Report, table: Mapping[str, Any], path: KeyPath) -> None:
+        self.report, self.table, self.path = report, table, path
 
     def _fail(self, key: str, message: str) -> None:
-        self.file.error(self.path + (key,), f"{_name(self.path + (key,))}: {message}")
+        self.report(self.path + (key,), f"{_name(self.path + (key,))}: {message}")
 
     def number(self, key: str, default: float, positive: bool = False) -> float:
         try:
@@ -173,47 +179,61 @@ def _known(kind: type) -> tuple[str, ...]:
     return tuple(f.name for f in fields(kind))
 
 
-def _camera(file: SceneFile, table: Any) -> Camera:
-    default = Camera()
-    if not isinstance(table, dict):
-        file.error(("camera",), "camera: expected a table [camera]")
-        return default
-    read = _Reader(file, table, ("camera",))
+def read_camera(table: Mapping[str, Any], report: Report, base: Camera | None = None) -> Camera:
+    """The camera of a [camera] table, the keys it lacks taken from `base` (default:
+    Camera()). The one rule for cameras: scene files and Session.set_camera both read
+    through it. Every problem is reported; a refused value reads as base's, and the
+    checks across fields (fov below 180 for perspective, far beyond near, a target away
+    from the position) judge the camera that results."""
+    base = Camera() if base is None else base
+    read = _Reader(report, table, ("camera",))
     read.only(_known(Camera))
     camera = Camera(
-        projection=read.choice("projection", default.projection, PROJECTIONS),
-        fov=read.number("fov", default.fov, positive=True),
-        height=read.number("height", default.height, positive=True),
-        position=read.vector("position", default.position, 3),
-        target=read.vector("target", default.target, 3),
-        up=read.vector("up", default.up, 3),
-        near=read.number("near", default.near, positive=True),
-        far=read.number("far", default.far, positive=True),
+        projection=read.choice("projection", base.projection, PROJECTIONS),
+        fov=read.number("fov", base.fov, positive=True),
+        height=read.number("height", base.height, positive=True),
+        position=read.vector("position", base.position, 3),
+        target=read.vector("target", base.target, 3),
+        up=read.vector("up", base.up, 3),
+        near=read.number("near", base.near, positive=True),
+        far=read.number("far", base.far, positive=True),
     )
     if camera.projection == "perspective" and not camera.fov < 180:
-        file.error(("camera", "fov"), f"camera.fov: must be below 180 degrees, got {camera.fov}")
+        report(("camera", "fov"), f"camera.fov: must be below 180 degrees, got {camera.fov}")
     if camera.far <= camera.near:
-        file.error(("camera", "far"), f"camera.far ({camera.far}) must exceed near "
-                                      f"({camera.near})")
+        report(("camera", "far"), f"camera.far ({camera.far}) must exceed near "
+                                  f"({camera.near})")
     if camera.position == camera.target:
-        file.error(("camera", "target"), "camera.target: must differ from the position")
+        report(("camera", "target"), "camera.target: must differ from the position")
     return camera
 
 
-def _light(file: SceneFile, table: dict, index: int) -> Light:
-    default = Light()
-    read = _Reader(file, table, ("lights", index))
+def read_light(table: Mapping[str, Any], report: Report, index: int,
+               base: Light | None = None) -> Light:
+    """The light of the [[lights]] table at `index`, the keys it lacks taken from `base`
+    (default: Light()). The one rule for lights: scene files and the Session's light
+    edits both read through it; every problem is reported, a refused value reads as
+    base's."""
+    base = Light() if base is None else base
+    read = _Reader(report, table, ("lights", index))
     read.only(_known(Light))
     return Light(
-        type=read.choice("type", default.type, LIGHT_TYPES),
-        color=read.vector("color", default.color, 4, color=True),
-        position=read.vector("position", default.position, 3),
-        direction=read.vector("direction", default.direction, 3),
-        falloff=read.choice("falloff", default.falloff, FALLOFFS),
-        range=read.number("range", default.range),
-        angle=read.number("angle", default.angle),
-        on=read.flag("on", default.on),
+        type=read.choice("type", base.type, LIGHT_TYPES),
+        color=read.vector("color", base.color, 4, color=True),
+        position=read.vector("position", base.position, 3),
+        direction=read.vector("direction", base.direction, 3),
+        falloff=read.choice("falloff", base.falloff, FALLOFFS),
+        range=read.number("range", base.range),
+        angle=read.number("angle", base.angle),
+        on=read.flag("on", base.on),
     )
+
+
+def _camera(file: SceneFile, table: Any) -> Camera:
+    if not isinstance(table, dict):
+        file.error(("camera",), "camera: expected a table [camera]")
+        return Camera()
+    return read_camera(table, file.error)
 
 
 def _material(file: SceneFile, name: str, table: Any) -> MaterialSpec | None:
@@ -221,7 +241,7 @@ def _material(file: SceneFile, name: str, table: Any) -> MaterialSpec | None:
     if not isinstance(table, dict):
         file.error(path, f"materials.{name}: expected a table [materials.{name}]")
         return None
-    read = _Reader(file, table, path)
+    read = _Reader(file.error, table, path)
     shader = read.string("shader")
     # The values are checked against the shader's properties once the library is loaded.
     values = {k: v for k, v in table.items() if k != "shader"}
@@ -229,7 +249,7 @@ def _material(file: SceneFile, name: str, table: Any) -> MaterialSpec | None:
 
 
 def _actor(file: SceneFile, table: dict, index: int, materials: dict) -> Actor:
-    read = _Reader(file, table, ("actors", index))
+    read = _Reader(file.error, table, ("actors", index))
     read.only(_known(Actor))
     default = Actor("", "", "")
     name = read.string("name", f"actor{index}") or f"actor{index}"
@@ -270,7 +290,7 @@ def parse_scene(source: SourceFile) -> SceneFile:
         file.diagnostics.append(Diagnostic(source.path, line, col, f"invalid TOML: {message}",
                                            source_line=source.line_text(line)))
         return file
-    root = _Reader(file, data, ())
+    root = _Reader(file.error, data, ())
     root.only(("camera", "lights", "materials", "actors", "ambient", "background", "size",
                "shaders"))
     scene = file.scene
@@ -287,7 +307,8 @@ def parse_scene(source: SourceFile) -> SceneFile:
         scene.shaders = shaders
     else:
         file.error(("shaders",), "shaders: expected a list of folder or file paths")
-    scene.lights = [_light(file, t, i) for i, t in enumerate(_tables(file, data, "lights"))]
+    scene.lights = [read_light(t, file.error, i)
+                    for i, t in enumerate(_tables(file, data, "lights"))]
     materials = data.get("materials", {})
     if not isinstance(materials, dict):
         file.error(("materials",), "materials: expected tables [materials.NAME]")
