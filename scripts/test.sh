@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Sets up what is missing (plus the layout oracle's compilers), then runs every check.
-source "$(dirname "$0")/setup.sh" glslang-tools spirv-tools
+# Sets up what is missing (plus the layout oracle's compilers and the X server the
+# editor's window test runs in), then runs every check.
+source "$(dirname "$0")/setup.sh" glslang-tools spirv-tools xvfb
 
 # atheris (coverage-guided fuzzing) where the registry has a build for this machine;
 # without it the fuzz tests' atheris pass is skipped with that reason printed.

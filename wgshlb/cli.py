@@ -1,4 +1,4 @@
-"""The `wgshlb` command line: check, layout, glsl, render."""
+"""The `wgshlb` command line: check, layout, glsl, render, edit."""
 
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ from wgshlb.session import Session
 from wgshlb.texture.texture import default_problems
 
 DEFAULT_SHADERS = Path("assets/shaders")
+DEFAULT_SCENE = Path("assets/scenes/demo.toml")
 
 
 class UsageError(Exception):
@@ -291,6 +292,26 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_edit(args: argparse.Namespace) -> int:
+    if args.screenshot is not None:
+        files.check_output(args.screenshot)
+        if not args.screenshot.name.lower().endswith(".png"):
+            raise UsageError(f"--screenshot {args.screenshot}: the picture is written as PNG; "
+                             "name it OUT.png")
+    session = Session.open(args.scene, default_cache(), _root(args))
+    _print_diagnostics(session.file.warnings)
+    from wgshlb.editor.window import WindowError, run_editor  # imgui only for the editor
+
+    try:
+        run_editor(session, args.screenshot)
+    except WindowError as error:
+        print(f"wgshlb: {error}", file=sys.stderr)
+        return 1
+    if args.screenshot is not None:
+        print(f"wrote {args.screenshot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="wgshlb", description=__doc__)
     parser.add_argument("--version", action="version", version=f"wgshlb {__version__}")
@@ -336,6 +357,16 @@ def build_parser() -> argparse.ArgumentParser:
                         help="every path the scene names (the scene too) must resolve "
                              "inside DIR: for scenes you did not write")
     render.set_defaults(run=cmd_render)
+
+    edit = commands.add_parser("edit", help="edit a scene's materials live in a window")
+    edit.add_argument("scene", type=Path, nargs="?", default=DEFAULT_SCENE,
+                      help=f"the scene file (default: {DEFAULT_SCENE})")
+    edit.add_argument("--screenshot", type=Path, metavar="OUT.png",
+                      help="open the window, draw the scene and panels, write its pixels "
+                           "to OUT.png and exit")
+    edit.add_argument("--root", type=Path, metavar="DIR",
+                      help="every path the scene names must resolve inside DIR")
+    edit.set_defaults(run=cmd_edit)
     return parser
 
 

@@ -171,6 +171,11 @@ class Programs:
             program.names.add(shader.name)
             if program.status is not Status.PENDING:  # file it under its new name too
                 self._settle(program, program.diagnostics)
+            if program.status is Status.READY:
+                # A good version seen before (a broken edit undone) is the name's current
+                # one again: the newer failure is no longer what it draws.
+                self.errors.pop(shader.name, None)
+                self._failed_serial.pop(shader.name, None)
         return self._register(shader, program)
 
     def _register(self, shader: Shader, program: Program) -> ShaderState:

@@ -1,0 +1,273 @@
+"""The Inspector panel: the selected actor (name, transform, mesh, its material slot, which
+takes a material dragged from Assets), the material shown (a Shader combo, then one
+widget per property in declaration order, as editor/widgets.py chooses, each with a reset
+to its default), or the selected light or the camera with Ds's fields.
+
+Every write goes through the Session; a drag is one undo step (Editor.apply, grouped).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from imgui_bundle import imgui
+
+from wgshlb.editor.panels import begin, material_target
+from wgshlb.editor.widgets import DRAG_SPEED, Widget, widget_for
+from wgshlb.language.model import Property, TextureProperty
+from wgshlb.material import Material
+from wgshlb.scene.model import FALLOFFS, LIGHT_TYPES, PROJECTIONS
+from wgshlb.texture.texture import FILTERS, WRAPS, Texture
+
+if TYPE_CHECKING:
+    from wgshlb.editor.app import Editor, Layout
+
+
+def inspector(editor: Editor, layout: Layout) -> None:
+    begin("Inspector", layout)
+    kind = editor.selection.kind
+    if kind == "light" and editor.selection.index < len(editor.session.scene.lights):
+        light_inspector(editor, editor.selection.index)
+    elif kind == "camera":
+        camera_inspector(editor)
+    else:
+        actor = editor.selected_actor()
+        if actor is not None:
+            actor_inspector(editor, editor.selection.index)
+    name = editor.material_name()
+    if name is not None and kind == "actor":
+        material_inspector(editor, name)
+    imgui.end()
+
+
+def _vector(label: str, value: tuple, speed: float = 0.01) -> tuple[bool, list[float]]:
+    return imgui.drag_float3(label, list(value), speed)
+
+
+def actor_inspector(editor: Editor, index: int) -> None:
+    session = editor.session
+    actor = session.actors[index]
+    imgui.separator_text("Actor")
+    entered, name = imgui.input_text("name", actor.name,
+                                     imgui.InputTextFlags_.enter_returns_true)
+    if entered and name != actor.name:
+        editor.apply("rename actor", lambda: session.rename_actor(index, name))
+    for field, speed in (("position", 0.01), ("rotation", 0.5), ("scale", 0.01)):
+        changed, value = _vector(field, getattr(actor, field), speed)
+        if changed:
+            editor.apply(f"move {actor.name}", lambda f=field, v=value: session.move_actor(
+                index, **{f: v}), grouped=True)
+    model = session.scene.actors[index]
+    mesh = model.mesh + (f" (tessellation {model.tessellation})"
+                         if model.tessellation is not None else "")
+    imgui.text(f"mesh: {mesh}")
+    names = list(session.materials)
+    current = next(i for i, m in enumerate(session.materials.values()) if m is actor.material)
+    changed, chosen = imgui.combo("material", current, names)
+    editor.mark("material slot")
+    if changed:
+        editor.apply("assign material", lambda: session.assign(index, names[chosen]))
+    material_target(editor, index)
+
+
+def material_inspector(editor: Editor, name: str) -> None:
+    session = editor.session
+    material = session.materials[name]
+    imgui.separator_text(f"Material {name}")
+    shown = material.shader.name
+    if shown not in session.library.shaders:  # left its file: still drawn, not choosable
+        shown += " (removed from its file)"
+    opened = imgui.begin_combo("shader", shown)
+    if not opened:  # once open, the last item is inside its popup
+        editor.mark("shader combo")
+    else:
+        for shader in sorted(session.library.shaders):
+            if imgui.selectable(shader, shader == material.shader.name)[0]:
+                editor.apply("switch shader", lambda s=shader: session.set_shader(name, s))
+            editor.mark(f"shader item:{shader}")
+        imgui.end_combo()
+    for prop in material.shader.declarations():
+        imgui.push_id(prop.name)
+        property_row(editor, name, material, prop)
+        imgui.pop_id()
+
+
+def _reset(editor: Editor, name: str, material: Material, prop: Property | TextureProperty,
+           ) -> None:
+    imgui.same_line()
+    clicked = imgui.small_button("reset")
+    editor.mark(f"reset:{prop.name}")
+    if clicked:
+        default = editor.default_value(material, prop.name)
+        editor.apply(f"reset {prop.name}",
+                     lambda: editor.session.set_value(name, prop.name, default))
+
+
+def property_row(editor: Editor, name: str, material: Material,
+                 prop: Property | TextureProperty) -> None:
+    widget = widget_for(prop, material)
+    if isinstance(prop, TextureProperty):
+        texture_row(editor, name, material, prop)
+        return
+    value = material[prop.name]
+    assert isinstance(value, np.ndarray)
+    if widget.elements:
+        imgui.text(prop.name)
+        _reset(editor, name, material, prop)
+        for element in range(widget.elements):
+            imgui.push_id(element)
+            changed, new = draw_value(f"{prop.name}[{element}]", widget, value[element])
+            editor.mark(f"property:{prop.name}[{element}]")
+            imgui.pop_id()
+            if changed:
+                updated = value.copy()
+                updated[element] = new
+                write(editor, name, prop.name, updated)
+        return
+    changed, new = draw_value(prop.name, widget, value)
+    editor.mark(f"property:{prop.name}")
+    _reset(editor, name, material, prop)
+    if changed:
+        write(editor, name, prop.name, new)
+
+
+def write(editor: Editor, material: str, prop: str, value: object) -> None:
+    editor.apply(f"set {material}.{prop}",
+                 lambda: editor.session.set_value(material, prop, value), grouped=True)
+
+
+def draw_value(label: str, widget: Widget, value: np.ndarray) -> tuple[bool, object]:
+    """One widget (or one row per matrix row) for one value; (changed, the new value)."""
+    low = widget.low if widget.low is not None else 0.0
+    high = widget.high if widget.high is not None else 0.0  # 0..0: a drag without limits
+    if widget.kind == "checkbox":
+        return imgui.checkbox(label, bool(value))
+    if widget.kind == "color":
+        changed, color = imgui.color_edit4(label, imgui.ImVec4(*value.tolist()))
+        return changed, [color.x, color.y, color.z, color.w]
+    if widget.kind == "matrix":
+        # One row of drags a matrix row; the value is (columns, rows), column-major.
+        matrix = value.copy()
+        any_changed = False
+        for row in range(widget.rows):
+            changed, numbers = _drag_row(f"{label} row {row}", widget, matrix[:, row].tolist(),
+                                         low, high)
+            if changed:
+                matrix[:, row] = numbers
+                any_changed = True
+        return any_changed, matrix
+    if widget.kind == "vector":
+        return _drag_row(label, widget, value.tolist(), low, high)
+    number = value.item()
+    if widget.scalar == "float":
+        if widget.kind == "slider":
+            return imgui.slider_float(label, number, low, high)
+        return imgui.drag_float(label, number, DRAG_SPEED["float"], low, high)
+    low_int, high_int = int(np.ceil(low)), int(np.floor(high))
+    if widget.kind == "slider":
+        return imgui.slider_int(label, int(number), low_int, high_int)
+    return imgui.drag_int(label, int(number), DRAG_SPEED[widget.scalar], low_int, high_int)
+
+
+_DRAG_FLOAT = {2: imgui.drag_float2, 3: imgui.drag_float3, 4: imgui.drag_float4}
+_DRAG_INT = {2: imgui.drag_int2, 3: imgui.drag_int3, 4: imgui.drag_int4}
+
+
+def _drag_row(label: str, widget: Widget, numbers: list, low: float, high: float,
+              ) -> tuple[bool, list]:
+    if widget.scalar == "float":
+        return _DRAG_FLOAT[widget.components](label, numbers, DRAG_SPEED["float"], low, high)
+    return _DRAG_INT[widget.components](label, [int(n) for n in numbers],
+                                         DRAG_SPEED[widget.scalar], int(low), int(high))
+
+
+def texture_row(editor: Editor, name: str, material: Material, prop: TextureProperty) -> None:
+    texture = material[prop.name]
+    assert isinstance(texture, Texture)
+    shown = texture.file or texture.image.source
+    imgui.text(f"{prop.name}: {shown} ({texture.image.width}x{texture.image.height})")
+    _reset(editor, name, material, prop)
+    entered, path = imgui.input_text("file", texture.file or "",
+                                     imgui.InputTextFlags_.enter_returns_true)
+    if entered and path:
+        editor.apply(f"set {name}.{prop.name}",
+                     lambda: editor.session.set_value(name, prop.name, path))
+    settings: dict[str, object] = {}
+    changed, chosen = imgui.combo("filter", FILTERS.index(texture.sampling.filter), FILTERS)
+    if changed:
+        settings["filter"] = FILTERS[chosen]
+    changed, chosen = imgui.combo("wrap", WRAPS.index(texture.sampling.wrap), WRAPS)
+    if changed:
+        settings["wrap"] = WRAPS[chosen]
+    changed, on = imgui.checkbox("sRGB", texture.srgb)
+    if changed:
+        settings["srgb"] = on
+    imgui.same_line()
+    changed, on = imgui.checkbox("mipmaps", texture.sampling.mipmaps)
+    if changed:
+        settings["mipmaps"] = on
+    if settings:
+        editor.apply(f"set {name}.{prop.name}",
+                     lambda: editor.session.set_value(name, prop.name, settings))
+
+
+def _choice(label: str, current: str, choices: tuple[str, ...]) -> tuple[bool, str]:
+    changed, index = imgui.combo(label, choices.index(current), list(choices))
+    return changed, choices[index]
+
+
+def light_inspector(editor: Editor, index: int) -> None:
+    light = editor.session.scene.lights[index]
+    imgui.separator_text(f"Light {index}")
+    edits: dict[str, object] = {}
+    for field, choices in (("type", LIGHT_TYPES), ("falloff", FALLOFFS)):
+        changed, value = _choice(field, getattr(light, field), choices)
+        if changed:
+            edits[field] = value
+    changed, color = imgui.color_edit4("color", imgui.ImVec4(*light.color))
+    if changed:
+        edits["color"] = (color.x, color.y, color.z, color.w)
+    for field in ("position", "direction"):
+        changed, value = _vector(field, getattr(light, field))
+        if changed:
+            edits[field] = value
+    changed, value = imgui.drag_float("range (0: infinite)", light.range, 0.05, 0.0, 1e6)
+    if changed:
+        edits["range"] = value
+    changed, value = imgui.slider_float("angle", light.angle, 1.0, 179.0)
+    if changed:
+        edits["angle"] = value
+    changed, on = imgui.checkbox("on", light.on)
+    if changed:
+        edits["on"] = on
+    if edits:
+        editor.apply(f"light {index}", lambda: editor.session.set_light(index, **edits),
+                     grouped=True)
+
+
+def camera_inspector(editor: Editor) -> None:
+    camera = editor.session.scene.camera
+    imgui.separator_text("Camera")
+    edits: dict[str, object] = {}
+    changed, value = _choice("projection", camera.projection, PROJECTIONS)
+    if changed:
+        edits["projection"] = value
+    if camera.projection == "perspective":
+        changed, number = imgui.slider_float("fov", camera.fov, 1.0, 179.0)
+        if changed:
+            edits["fov"] = number
+    else:
+        changed, number = imgui.drag_float("height", camera.height, 0.01, 1e-3, 1e6)
+        if changed:
+            edits["height"] = number
+    for field in ("position", "target", "up"):
+        changed, vector = _vector(field, getattr(camera, field))
+        if changed:
+            edits[field] = vector
+    for field in ("near", "far"):
+        changed, number = imgui.drag_float(field, getattr(camera, field), 0.01, 1e-4, 1e7)
+        if changed:
+            edits[field] = number
+    if edits:
+        editor.apply("camera", lambda: editor.session.set_camera(**edits), grouped=True)
