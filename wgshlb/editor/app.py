@@ -230,17 +230,24 @@ class Editor:
     def _on_input(self, event: dict) -> None:
         self.canvas.request_draw()  # type: ignore[attr-defined]
 
-    def poll(self) -> None:
-        """Reload changed shader files through the Session (on failure the last good
-        version keeps drawing, and the Errors panel shows why), and collect compiles."""
+    def poll_files(self) -> None:
+        """Reload the shader files changed since the last poll (at most every
+        WATCH_SECONDS) through the Session: on failure the last good version keeps
+        drawing, and the Errors panel shows why. The window's loop calls it on a timer,
+        so an idle editor sees a save without drawing frames; every frame calls it too."""
         now = time.perf_counter()
-        if now - self._watched_at >= WATCH_SECONDS:
-            self._watched_at = now
-            for path in self.watcher.changed():
-                self.session.reload(path)
-                self.changed()
-        pending = self.renderer.gpu_object_counts()["compiles_pending"]
-        if pending:  # a frame shows each answer as it comes
+        if now - self._watched_at < WATCH_SECONDS:
+            return
+        self._watched_at = now
+        for path in self.watcher.changed():
+            self.session.reload(path)
+            self.changed()
+
+    def poll(self) -> None:
+        """Before a frame: changed files, and background compiles still to come (each
+        answer is shown by a frame, so frames go on while any is pending)."""
+        self.poll_files()
+        if self.renderer.gpu_object_counts()["compiles_pending"]:
             self._dirty = True
             self.canvas.request_draw()  # type: ignore[attr-defined]
 

@@ -10,7 +10,7 @@ from pathlib import Path
 # imgui_bundle first: it points pyGLFW at its own libglfw, which rendercanvas then uses.
 from imgui_bundle import imgui  # noqa: F401  (imported for that side effect)
 
-from wgshlb.editor.app import Editor
+from wgshlb.editor.app import WATCH_SECONDS, Editor
 from wgshlb.render.output import write_png
 from wgshlb.session import Session
 
@@ -81,6 +81,12 @@ def run_editor(session: Session, screenshot: Path | None = None) -> None:
             editor.quit_requested = True
             canvas.close()  # type: ignore[attr-defined]
 
+    def watch() -> None:
+        if not editor.closed and not canvas.get_closed():  # type: ignore[attr-defined]
+            editor.poll_files()
+            loop.call_later(WATCH_SECONDS, watch)
+
+    loop.call_later(WATCH_SECONDS, watch)
     if screenshot is not None:
         loop.call_later(0.5, capture)
     try:
