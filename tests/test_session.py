@@ -25,6 +25,7 @@ from wgshlb.material import Material, MaterialValueError, MaterialValuesError
 from wgshlb.render.frame_data import lights_record, lights_sent
 from wgshlb.render.renderer import Renderer
 from wgshlb.scene.build import build_scene
+from wgshlb.scene.meshes import builtin_mesh
 from wgshlb.scene.model import MAX_LIGHTS, Camera, Light, Scene
 from wgshlb.scene.scene_file import load_scene, parse_scene
 from wgshlb.session import Session, SessionError
@@ -1067,3 +1068,27 @@ def test_camera_and_light_edits_undo_among_the_others(kinds_scene: Path,
         assert session.redo() and view_snapshot(session) == later
     with tempfile.TemporaryDirectory() as folder:
         saved_and_loaded(session, Path(folder))
+
+
+def test_set_mesh_swaps_the_mesh_with_undo_and_save(tmp_path: Path) -> None:
+    path = one_shader_scene(tmp_path, shader_text("        float f"))
+    session = Session.open(path)
+    actor = session.actors[0]
+    before = (actor.mesh, actor.mesh_key)
+    session.set_mesh(0, "torus", 12)
+    assert actor.mesh_key == "torus:12"
+    assert np.array_equal(actor.mesh.positions, builtin_mesh("torus", 12).positions)
+    assert (session.scene.actors[0].mesh, session.scene.actors[0].tessellation) == ("torus", 12)
+    steps = len(session.undo_labels)
+    session.set_mesh(0, "torus", 12)  # the same mesh again: no step
+    assert len(session.undo_labels) == steps
+    with pytest.raises(SessionError, match="tessellation must be an integer"):
+        session.set_mesh(0, "sphere", 99)
+    with pytest.raises(SessionError, match="unknown mesh 'teapot'"):
+        session.set_mesh(0, "teapot")
+    assert actor.mesh_key == "torus:12"  # refusals changed nothing
+    session.save()
+    assert Session.open(path).actors[0].mesh_key == "torus:12"
+    session.undo()
+    assert (actor.mesh, actor.mesh_key) == before
+    assert (session.scene.actors[0].mesh, session.scene.actors[0].tessellation) == ("box", None)

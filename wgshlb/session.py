@@ -6,7 +6,7 @@ no user interface. It keeps the model and the drawn state in step, so `save` wri
 is drawn.
 
 Edits (`set_value`, `set_shader`, `assign`, `add_material`, `remove_material`,
-`rename_material`, `add_actor`, `remove_actor`, `rename_actor`, `move_actor`,
+`rename_material`, `add_actor`, `remove_actor`, `rename_actor`, `move_actor`, `set_mesh`,
 `set_visible`, `set_camera`, `set_light`, `add_light`, `remove_light`):
 - A refused edit raises and changes nothing. An unknown name is a KeyError. A value a
   property does not take is a MaterialValueError (MaterialValuesError for
@@ -380,14 +380,16 @@ class Session:
 
         def capture() -> tuple:
             return (model.name, model.material, model.position, model.rotation, model.scale,
-                    model.visible, drawn.name, drawn.material, drawn.position, drawn.rotation,
-                    drawn.scale, drawn.visible)
+                    model.visible, model.mesh, model.tessellation, drawn.name, drawn.material,
+                    drawn.position, drawn.rotation, drawn.scale, drawn.visible, drawn.mesh,
+                    drawn.mesh_key)
 
         def apply(record: object) -> None:
             assert isinstance(record, tuple)
             (model.name, model.material, model.position, model.rotation, model.scale,
-             model.visible, drawn.name, drawn.material, drawn.position, drawn.rotation,
-             drawn.scale, drawn.visible) = record
+             model.visible, model.mesh, model.tessellation, drawn.name, drawn.material,
+             drawn.position, drawn.rotation, drawn.scale, drawn.visible, drawn.mesh,
+             drawn.mesh_key) = record
 
         self._touch(("actor", id(drawn)), capture, apply)
 
@@ -564,16 +566,7 @@ class Session:
         if not isinstance(visible, bool):
             raise SessionError(f"actor '{name}'.visible: expected true or false, "
                                f"got {visible!r}")
-        if tessellation is not None and (isinstance(tessellation, bool)
-                                         or not isinstance(tessellation, int)):
-            raise SessionError(f"actor '{name}'.tessellation: expected an integer, "
-                               f"got {tessellation!r}")
-        if not isinstance(mesh, str):
-            raise SessionError(f"actor '{name}'.mesh: expected a string, got {mesh!r}")
-        try:
-            key, data = load_mesh(self.folder, mesh, tessellation, self._meshes, self.root)
-        except MeshError as error:
-            raise SessionError(f"actor '{name}'.mesh: {error}") from None
+        key, data = self._load_mesh(name, mesh, tessellation)
         at_index = len(self.actors) if index is None else index
         if isinstance(at_index, bool) or not isinstance(at_index, int) \
                 or not 0 <= at_index <= len(self.actors):
@@ -587,6 +580,31 @@ class Session:
             self.actors.insert(at_index, drawn)
             self.scene.actors.insert(at_index, model)
         return drawn
+
+    def _load_mesh(self, name: str, mesh: object, tessellation: object,
+                   ) -> tuple[str, MeshData]:
+        """An actor's mesh as a scene file names it (SessionError if it cannot be used)."""
+        if tessellation is not None and (isinstance(tessellation, bool)
+                                         or not isinstance(tessellation, int)):
+            raise SessionError(f"actor '{name}'.tessellation: expected an integer, "
+                               f"got {tessellation!r}")
+        if not isinstance(mesh, str):
+            raise SessionError(f"actor '{name}'.mesh: expected a string, got {mesh!r}")
+        try:
+            return load_mesh(self.folder, mesh, tessellation, self._meshes, self.root)
+        except MeshError as error:
+            raise SessionError(f"actor '{name}'.mesh: {error}") from None
+
+    def set_mesh(self, actor: ActorRef, mesh: str, tessellation: int | None = None) -> None:
+        """Give an actor another mesh: a built-in name (with its tessellation) or an .obj
+        path relative to the scene file."""
+        drawn = self.actor(actor)
+        key, data = self._load_mesh(drawn.name, mesh, tessellation)
+        with self.edit(f"mesh of {drawn.name}: {mesh}"):
+            self._touch_actor(drawn)
+            model = self._models[id(drawn)]
+            model.mesh, model.tessellation = mesh, tessellation
+            drawn.mesh, drawn.mesh_key = data, key
 
     def remove_actor(self, actor: ActorRef) -> None:
         index = self.actor_index(actor)

@@ -17,6 +17,13 @@ from wgshlb.editor.panels import begin, material_target
 from wgshlb.editor.widgets import DRAG_SPEED, Widget, widget_for
 from wgshlb.language.model import Property, TextureProperty
 from wgshlb.material import Material
+from wgshlb.scene.meshes import (
+    BUILTIN_MESHES,
+    DEFAULT_TESSELLATION,
+    MAX_SEGMENTS,
+    MIN_SEGMENTS,
+    SPHERE_MAX_LEVEL,
+)
 from wgshlb.scene.model import FALLOFFS, LIGHT_TYPES, PROJECTIONS
 from wgshlb.texture.texture import FILTERS, WRAPS, Texture
 
@@ -59,9 +66,18 @@ def actor_inspector(editor: Editor, index: int) -> None:
             editor.apply(f"move {actor.name}", lambda f=field, v=value: session.move_actor(
                 index, **{f: v}), grouped=True)
     model = session.scene.actors[index]
-    mesh = model.mesh + (f" (tessellation {model.tessellation})"
-                         if model.tessellation is not None else "")
-    imgui.text(f"mesh: {mesh}")
+    meshes = list(BUILTIN_MESHES) + ([] if model.mesh in BUILTIN_MESHES else [model.mesh])
+    changed, chosen = imgui.combo("mesh", meshes.index(model.mesh), meshes)
+    if changed:
+        editor.apply("set mesh", lambda: session.set_mesh(index, meshes[chosen]))
+    if model.mesh in DEFAULT_TESSELLATION:
+        level = model.tessellation or DEFAULT_TESSELLATION[model.mesh]
+        low, high = ((0, SPHERE_MAX_LEVEL) if model.mesh == "sphere"
+                     else (MIN_SEGMENTS, MAX_SEGMENTS))
+        changed, level = imgui.slider_int("tessellation", level, low, high)
+        if changed:
+            editor.apply("set tessellation", lambda: session.set_mesh(
+                index, model.mesh, level), grouped=True)
     names = list(session.materials)
     current = next(i for i, m in enumerate(session.materials.values()) if m is actor.material)
     changed, chosen = imgui.combo("material", current, names)
