@@ -68,5 +68,20 @@ def renderer() -> Iterator[Renderer]:
 
 
 @pytest.fixture(scope="session")
+def per_material_renderer() -> Iterator[Renderer]:
+    """A renderer binding each material on its own (render --binding per-material)."""
+    require_adapter()
+    with Renderer(isolate=False, binding="per-material") as own:
+        yield own
+
+
+@pytest.fixture(params=["batched", "per-material"])
+def any_renderer(request: pytest.FixtureRequest) -> Renderer:
+    """Each binding mode's renderer in turn."""
+    name = "renderer" if request.param == "batched" else "per_material_renderer"
+    return request.getfixturevalue(name)
+
+
+@pytest.fixture(scope="session")
 def library() -> Library:
     return load_library([ROOT / "assets/shaders"])

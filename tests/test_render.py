@@ -107,7 +107,8 @@ def test_a_shared_material_edited_once_changes_every_actor(renderer: Renderer,
     assert second.stats.material_bytes == len(shared.tobytes())
 
 
-def test_statistics_prove_the_skipping(renderer: Renderer, library: Library) -> None:
+def test_statistics_prove_the_skipping(any_renderer: Renderer, library: Library) -> None:
+    renderer = any_renderer
     red, blue = two_colors(library)
     phong, orennayar = Material(library.shaders["Phong"]), Material(library.shaders["OrenNayar"])
     materials = [red, phong, blue, orennayar, red, phong]  # 3 shaders, 4 materials in view
@@ -119,8 +120,12 @@ def test_statistics_prove_the_skipping(renderer: Renderer, library: Library) -> 
                     lights=[*FLAT_LIGHT.lights, Light(on=False), Light(on=False)])
     first = renderer.render(scene, actors, 96, 48).stats
     assert first.pipeline_switches == 3  # distinct shaders in view, each set once
-    assert first.bind_group_switches == 4  # distinct materials in view
-    assert first.draws == 4  # red x2 and phong x2 become instanced draws
+    if renderer.batched:  # one array of records a shader: a draw a (shader, mesh) pair
+        assert first.bind_group_switches == 3
+        assert first.draws == 3  # red, blue and red in one draw; phong x2 in another
+    else:
+        assert first.bind_group_switches == 4  # distinct materials in view
+        assert first.draws == 4  # red x2 and phong x2 become instanced draws
     assert first.instanced_groups == 2
     assert (first.actors_culled, first.actors_hidden, first.actors_drawn) == (1, 1, 6)
     assert first.lights_sent == 1  # the lights that are off are not sent

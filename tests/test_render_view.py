@@ -21,6 +21,7 @@ from wgshlb.glsl.compile import IsolatedCompiler
 from wgshlb.language.library import Library, parse_source
 from wgshlb.language.model import Shader
 from wgshlb.material import Material
+from wgshlb.render.frame_data import ACTOR_DTYPE
 from wgshlb.render.output import to_8bit
 from wgshlb.render.plan import plan_frame
 from wgshlb.render.programs import FALLBACK_COLOR
@@ -151,7 +152,8 @@ def test_the_plan_needs_no_gpu(demo: tuple[Scene, list[RenderActor]]) -> None:
         [sys.executable, "-c", "import sys, wgshlb.render.plan; "
          "sys.exit('wgpu' in sys.modules)"], cwd=ROOT, capture_output=True, timeout=120)
     assert checked.returncode == 0, checked.stderr  # a GL backend can reuse it
-    plan = plan_frame(scene, actors, 96, 40, lambda material: material.shader.name)
+    plan = plan_frame(scene, actors, 96, 40,
+                      lambda material: ((material.shader.name, id(material)), 0))
     runs = [(run.material, run.mesh_key, run.instance_count) for run in plan.runs]
     # Each drawn actor is in exactly one run, the runs grouped by the key given.
     assert sum(count for _, _, count in runs) == plan.stats.actors_drawn == len(actors)
@@ -159,7 +161,7 @@ def test_the_plan_needs_no_gpu(demo: tuple[Scene, list[RenderActor]]) -> None:
     assert names == sorted(names)
     assert [run.first_instance for run in plan.runs] == \
         list(np.cumsum([0] + [count for _, _, count in runs[:-1]]))
-    assert len(plan.actor_bytes) == 128 * len(actors)
+    assert len(plan.actor_bytes) == ACTOR_DTYPE.itemsize * len(actors)
 
 
 # --- bounded caches ---
@@ -183,9 +185,10 @@ def test_a_resize_keeps_one_target_per_format_and_msaa(library: Library) -> None
         assert (counts["targets"], counts["depth_buffers"]) == (2, 2)
 
 
-def test_released_materials_free_their_gpu_objects(library: Library) -> None:
+@pytest.mark.parametrize("binding", ["batched", "per-material"])
+def test_released_materials_free_their_gpu_objects(library: Library, binding: str) -> None:
     require_adapter()
-    with Renderer(isolate=False) as fresh:
+    with Renderer(isolate=False, binding=binding) as fresh:
         kept = box(Material(library.shaders["Phong"]), "box:None")
         only_here = shader(name="OnlyHere")  # no other object keeps this shader
         doomed = [box(Material(only_here), "box:doomed") for _ in range(5)]
@@ -196,10 +199,12 @@ def test_released_materials_free_their_gpu_objects(library: Library) -> None:
         before, cached = live_gpu_objects(), fresh.gpu_object_counts()
         del doomed, actor, only_here
         after, left = live_gpu_objects(), fresh.gpu_object_counts()
-        # Five materials' uniform buffers and bind groups, the mesh's vertex and index
-        # buffers, and the shader's module and pipeline.
-        assert before["Buffer"] - after["Buffer"] == 5 + 2
-        assert before["BindGroup"] - after["BindGroup"] == 5
+        # Five materials' uniform buffers and bind groups (batched: their one array and
+        # its bind group), the mesh's vertex and index buffers, and the shader's module and
+        # pipeline.
+        groups = 1 if binding == "batched" else 5
+        assert before["Buffer"] - after["Buffer"] == groups + 2
+        assert before["BindGroup"] - after["BindGroup"] == groups
         assert before["RenderPipeline"] - after["RenderPipeline"] == 1
         assert before["ShaderModule"] - after["ShaderModule"] == 1
         assert {name: cached[name] - left[name] for name in

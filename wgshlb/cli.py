@@ -6,9 +6,12 @@ import argparse
 import json
 import os
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import fields
 from pathlib import Path
+
+import numpy as np
 
 from wgshlb import __version__, files
 from wgshlb.__main__ import interrupted
@@ -24,7 +27,7 @@ from wgshlb.language.model import Shader, TextureProperty
 from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
 from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
-from wgshlb.render.renderer import FrameStats, Renderer
+from wgshlb.render.renderer import BINDINGS, FrameStats, Renderer
 from wgshlb.session import Session
 from wgshlb.texture.texture import default_problems
 
@@ -34,6 +37,13 @@ DEFAULT_SCENE = Path("assets/scenes/demo.toml")
 
 class UsageError(Exception):
     pass
+
+
+def _count(text: str) -> int:
+    """A whole number >= 0, for argparse (which reports the refusal as a usage error)."""
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}")
+    return int(text)
 
 
 def _print_diagnostics(diagnostics: list[Diagnostic]) -> None:
@@ -223,9 +233,11 @@ def cmd_glsl(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_stats(stats: FrameStats) -> None:
-    rows = [(f.name.replace("_", " "), getattr(stats, f.name)) for f in fields(stats)]
+def _print_stats(stats: FrameStats, timings: list[tuple[str, float]] = ()) -> None:
+    rows: list[tuple[str, object]] = [(f.name.replace("_", " "), getattr(stats, f.name))
+                                      for f in fields(stats)]
     rows.append(("bytes uploaded", stats.bytes_uploaded))
+    rows += [(name, f"{value:.3f}") for name, value in timings]
     width = max(len(name) for name, _ in rows)
     for name, value in rows:
         print(f"  {name:<{width}}  {value}")
@@ -252,6 +264,25 @@ def _check_outputs(args: argparse.Namespace) -> None:
         raise UsageError(f"-o and --float name the same file {args.output}")
 
 
+def _timed_frames(renderer: Renderer, session: Session, width: int, height: int,
+                  args: argparse.Namespace) -> list[tuple[str, float]]:
+    """--frames N: N more frames after the first (the warm-up); the medians of their
+    whole time and of each phase, in milliseconds (gpu: waiting for the GPU and copying
+    the image back)."""
+    if args.frames <= 0:
+        return []
+    rows: list[tuple[float, float, float, float]] = []
+    for _ in range(args.frames):
+        start = time.perf_counter()
+        frame = renderer.render(session.scene, session.actors, width, height, args.msaa)
+        times = frame.times
+        rows.append((time.perf_counter() - start, times.update, times.encode,
+                     times.gpu_readback))
+    medians = np.median(np.array(rows), axis=0) * 1000
+    return list(zip(("frame ms", "update ms", "encode ms", "gpu ms"), medians.tolist(),
+                    strict=True))
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     if args.size and min(args.size) < 1:
         raise UsageError(f"--size must be positive, got {args.size[0]} {args.size[1]}")
@@ -261,7 +292,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     session = Session.open(args.scene, cache, root)
     _print_diagnostics(session.file.warnings)
     width, height = args.size or session.scene.size
-    with Renderer() as renderer:
+    with Renderer(binding=args.binding) as renderer:
         largest = renderer.device.limits["max-texture-dimension-2d"]
         if max(width, height) > largest:
             limit = f"this adapter's images are at most {largest} pixels a side"
@@ -270,6 +301,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             session.file.error(("size",), f"size: {width} x {height} is too large: {limit}")
             session.file.raise_errors()
         frame = renderer.render(session.scene, session.actors, width, height, args.msaa)
+        timings = _timed_frames(renderer, session, width, height, args)
         reports = (check_non_finite(renderer, session.scene, session.actors,
                                     session.materials, width, height)
                    if args.check_nan else [])
@@ -280,7 +312,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         print(f"wrote {args.float} (float32 shader outputs)")
     if args.stats:
         print("frame statistics:")
-        _print_stats(frame.stats)
+        _print_stats(frame.stats, timings)
         if cache is not None:
             print(cache.report())
     if args.check_nan:
@@ -351,6 +383,13 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--float", type=Path, metavar="OUT.npy",
                         help="also write the float32 shader outputs")
     render.add_argument("--stats", action="store_true", help="print frame statistics")
+    render.add_argument("--frames", type=_count, default=0, metavar="N",
+                        help="render N more frames after the first; with --stats, print "
+                             "the medians of their times (frame, update, encode, gpu ms)")
+    render.add_argument("--binding", choices=BINDINGS, default="batched",
+                        help="batched: a shader's materials in one array of records, one "
+                             "draw per (shader, mesh); per-material: a buffer and bind "
+                             "group each (default: batched)")
     render.add_argument("--check-nan", action="store_true",
                         help="report materials whose output has NaN or Inf (exit 1 if any)")
     render.add_argument("--root", type=Path, metavar="DIR",

@@ -6,12 +6,19 @@ from __future__ import annotations
 
 import bisect
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
+from types import MappingProxyType
 
 from wgshlb.diagnostics import Diagnostic, DiagnosticError, at
 from wgshlb.glsl.targets import DEFAULT_TARGET, Target
-from wgshlb.glsl.templates import FRAGMENT_TEMPLATE, MATERIAL_TEMPLATE, template_parts
+from wgshlb.glsl.templates import (
+    FRAGMENT_TEMPLATE,
+    MATERIAL_ARRAY_TEMPLATE,
+    MATERIAL_TEMPLATE,
+    template_parts,
+)
 from wgshlb.language.model import Function, Shader
 from wgshlb.layout.block import BlockLayout, MemberLayout
 
@@ -35,6 +42,8 @@ class AssembledShader:
     shader: Shader
     target: Target
     layout: BlockLayout
+    batched: bool = False  # the materials as an array of records (material_array.glsl)
+    values: Mapping[str, str] = field(default_factory=dict)  # the templates' $names
     glsl: str = ""  # set once assembly is done
     _texts: list[str] = field(default_factory=list)
     _starts: list[int] = field(default_factory=list)  # byte offset where each run begins
@@ -89,7 +98,7 @@ Inserter = Callable[["AssembledShader"], None]
 
 def _template_runs(assembled: AssembledShader, name: str, inserts: dict[str, Inserter]) -> None:
     """Append template `name` with the target's values, generating code at its inserts."""
-    for part in template_parts(name, assembled.target.template_values):
+    for part in template_parts(name, assembled.values):
         if part.kind == "insert":
             inserts[part.text](assembled)
         else:
@@ -117,15 +126,22 @@ def _converted_global(member: MemberLayout) -> str:
     return f"{member.type.element.glsl} {converted_name(member)}{suffix};\n"
 
 
-def _load(member: MemberLayout) -> str:
-    """The statement rebuilding a converted member from its stored form."""
+# Where generated code reads the stored material: the block, or (batched) a record of the
+# array, indexed in method code by the stage input and in wgshlb_loadMaterial by its
+# parameter. Reading members in place, not copying the record, costs nothing per fragment.
+BLOCK_RECORD = "material"
+ARRAY_RECORD = "wgshlb_materials.records[{index}]"
+
+
+def _load(member: MemberLayout, record: str = BLOCK_RECORD) -> str:
+    """The statement rebuilding a converted member from its stored form in `record`."""
     element, length, name = member.type.element, member.type.array_length, member.name
     index = "[i]" if length else ""
     if element.scalar == "bool":
-        value = f"material.{name}{index} != 0u"
+        value = f"{record}.{name}{index} != 0u"
     else:  # a two-row matrix stored as one vec4 a column
         first, second = ("2 * i", "2 * i + 1") if length else ("0", "1")
-        value = f"mat2(material.{name}[{first}].xy, material.{name}[{second}].xy)"
+        value = f"mat2({record}.{name}[{first}].xy, {record}.{name}[{second}].xy)"
     target = converted_name(member)
     if length:
         return f"    for (int i = 0; i < {length}; ++i) {{ {target}[i] = {value}; }}\n"
@@ -152,11 +168,26 @@ _MATERIAL_INSERTS: dict[str, Inserter] = {
     "converted_globals": _member_lines(_converted, _converted_global),
     "loads": _member_lines(_converted, _load),
 }
+_ARRAY_INSERTS: dict[str, Inserter] = {
+    **_MATERIAL_INSERTS,
+    "loads": _member_lines(_converted, partial(_load,
+                                               record=ARRAY_RECORD.format(index="index"))),
+}
+
+
+def records_per_buffer(layout: BlockLayout, target: Target) -> int:
+    """How many std140 records of `layout` one uniform buffer binding of `target` holds:
+    the array a batched material group declares (its stride is the block size, a
+    multiple of 16)."""
+    return max(target.max_block_size // max(layout.size, 16), 1)
 
 
 def _insert_material(assembled: AssembledShader) -> None:
     if assembled.layout.members:
-        _template_runs(assembled, MATERIAL_TEMPLATE, _MATERIAL_INSERTS)
+        if assembled.batched:
+            _template_runs(assembled, MATERIAL_ARRAY_TEMPLATE, _ARRAY_INSERTS)
+        else:
+            _template_runs(assembled, MATERIAL_TEMPLATE, _MATERIAL_INSERTS)
 
 
 def _insert_textures(assembled: AssembledShader) -> None:
@@ -169,16 +200,21 @@ def _insert_textures(assembled: AssembledShader) -> None:
 
 
 def _function_runs(assembled: AssembledShader, function: Function) -> None:
-    """Copy a function verbatim but for three rewrites, each mapped to its source
-    position: `color` in the signature becomes vec4, `material.NAME` of a converted member
-    becomes the private global holding it, and of a texture the target's sampler2D."""
+    """Copy a function verbatim but for the rewrites of `color` in the signature (to
+    vec4) and of `material.NAME`: for a converted member, the private global holding it;
+    for a texture, the target's sampler2D; batched, for any other member, the member of
+    the actor's record. Each replacement is mapped to its source position."""
     source = assembled.shader.source.text
     rewrites: list[tuple[int, int, str]] = [
         (o, o + len("color"), "vec4")
         for o in [function.return_type_offset] + [p.type_offset for p in function.parameters]
         if source.startswith("color", o)
     ]
-    converted = {m.name: converted_name(m) for m in _converted(assembled)}
+    converted: dict[str, str] = {}
+    if assembled.batched:
+        record = ARRAY_RECORD.format(index="wgshlb_materialIndex")
+        converted = {m.name: f"{record}.{m.name}" for m in assembled.layout.members}
+    converted.update({m.name: converted_name(m) for m in _converted(assembled)})
     sampled = assembled.target.dialect.sampled
     converted.update({t.name: sampled(*texture_names(t.name)) for t in assembled.shader.textures})
     if converted:
@@ -224,23 +260,31 @@ def _insert_methods(assembled: AssembledShader) -> None:
 
 
 def _insert_load(assembled: AssembledShader) -> None:
-    if _converted(assembled):
+    if assembled.batched and _converted(assembled):
+        assembled._append("    wgshlb_loadMaterial(wgshlb_materialIndex);\n",
+                          Origin("template", template=FRAGMENT_TEMPLATE))
+    elif _converted(assembled):
         assembled._append("    wgshlb_loadMaterial();\n",
                           Origin("template", template=FRAGMENT_TEMPLATE))
 
 
-def _start(shader: Shader, target: Target) -> AssembledShader:
+def _start(shader: Shader, target: Target, batched: bool = False) -> AssembledShader:
     """An empty assembly, or DiagnosticError where the target refuses the shader (a block
     over its limit, a name its templates declare), whatever rules it was checked under."""
     problems = target.check(shader)
     if problems:
         raise DiagnosticError(problems)
-    return AssembledShader(shader, target, target.layout(shader.properties))
+    layout = target.layout(shader.properties)
+    values = {**target.template_values,
+              "material_records": str(records_per_buffer(layout, target))}
+    return AssembledShader(shader, target, layout, batched, MappingProxyType(values))
 
 
-def assemble_fragment(shader: Shader, target: Target = DEFAULT_TARGET) -> AssembledShader:
-    """The complete GLSL 450 fragment shader of `shader` for `target`."""
-    assembled = _start(shader, target)
+def assemble_fragment(shader: Shader, target: Target = DEFAULT_TARGET,
+                      batched: bool = False) -> AssembledShader:
+    """The complete GLSL 450 fragment shader of `shader` for `target`; `batched` reads
+    its material from an array of records, indexed by the actor's record."""
+    assembled = _start(shader, target, batched)
     _template_runs(assembled, FRAGMENT_TEMPLATE, {
         "material": _insert_material,
         "textures": _insert_textures,

@@ -92,6 +92,7 @@ class Attribute:
     glsl_type: str
     name: str
     wgpu_format: str  # the vertex format, for vertex inputs
+    interpolation: str = ""  # "flat" for integers, which are not interpolated
 
 
 # The interleaved vertex, one attribute a field of VERTEX_DTYPE, in order.
@@ -111,6 +112,8 @@ VARYINGS = (
     Attribute(2, "vec4", "gColor", ""),  # vertex color
     # Texture coordinates, OpenGL's convention: (0, 0) is the image's bottom-left corner.
     Attribute(3, "vec2", "gTexCoord", ""),
+    # Batched materials: the index of the actor's material record in its draw's array.
+    Attribute(4, "uint", "wgshlb_materialIndex", "", "flat"),
 )
 FRAGMENT_OUTPUT_LOCATION = 0
 

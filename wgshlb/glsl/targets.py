@@ -108,8 +108,9 @@ OPENGL_GLSL = Dialect(
 
 
 def _declarations(attributes: Sequence[bindings.Attribute], qualifier: str) -> str:
-    return "\n".join(f"layout(location = {a.location}) {qualifier} {a.glsl_type} {a.name};"
-                     for a in attributes)
+    return "\n".join(f"layout(location = {a.location}) "
+                     f"{a.interpolation + ' ' if a.interpolation else ''}{qualifier} "
+                     f"{a.glsl_type} {a.name};" for a in attributes)
 
 
 @dataclass(frozen=True)

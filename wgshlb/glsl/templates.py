@@ -18,6 +18,7 @@ SHADERS_DIR = Path(__file__).resolve().parent.parent / "shaders"
 
 FRAGMENT_TEMPLATE = "fragment.glsl"
 MATERIAL_TEMPLATE = "material_block.glsl"  # inserted into the fragment stage per shader
+MATERIAL_ARRAY_TEMPLATE = "material_array.glsl"  # the same, for batched materials
 VERTEX_TEMPLATE = "vertex.glsl"
 
 _DIRECTIVE = re.compile(r"^//@(include|insert) (\w[\w.]*)\n", re.M)

@@ -29,8 +29,14 @@ LIGHTS_DTYPE = np.dtype({
     "offsets": [0, 16, 32],
     "itemsize": 32 + 80 * MAX_LIGHTS,
 })
-# One record per drawn actor (vertex.glsl's Actor, std430 in a storage buffer).
-ACTOR_DTYPE = np.dtype([("modelViewMatrix", "<f4", (4, 4)), ("normalMatrix", "<f4", (4, 4))])
+# One record per drawn actor (vertex.glsl's Actor, std430 in a storage buffer: the struct
+# is aligned as its matrices, so 132 bytes round up to 144).
+ACTOR_DTYPE = np.dtype({
+    "names": ["modelViewMatrix", "normalMatrix", "materialIndex"],
+    "formats": [("<f4", (4, 4)), ("<f4", (4, 4)), "<u4"],
+    "offsets": [0, 64, 128],
+    "itemsize": 144,
+})
 
 
 def look_at(position: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -128,10 +134,14 @@ def normal_matrices(linear: np.ndarray) -> np.ndarray:
         return cofactor / divisor[:, None, None]
 
 
-def actor_records(view: np.ndarray, models: np.ndarray) -> np.ndarray:
-    """Model-view and normal matrices (inverse transpose, Ds), column-major float32."""
+def actor_records(view: np.ndarray, models: np.ndarray,
+                  material_indices: np.ndarray | None = None) -> np.ndarray:
+    """Model-view and normal matrices (inverse transpose, Ds), column-major float32, and
+    each actor's material record index (batched materials; 0 otherwise)."""
     model_view = view @ models
     records = np.zeros(len(models), ACTOR_DTYPE)
+    if material_indices is not None:
+        records["materialIndex"] = material_indices
     # numpy is row-major and GLSL column-major: store the transposes.
     records["modelViewMatrix"] = np.transpose(model_view, (0, 2, 1))
     normal = np.zeros_like(model_view)

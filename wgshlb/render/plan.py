@@ -1,10 +1,11 @@
 """The backend-neutral frame plan: Ds's update and lights phases in numpy and Python.
 
 From a scene, its actors, a camera and an image size it decides which actors are drawn
-(visible and inside the frustum), in which order (by shader, then material, then mesh),
-which runs of them become one instanced draw, and the bytes of the camera, lights and
-per-actor blocks. It creates no GPU object: a backend (wgpu_backend's Renderer, or a GL
-one) turns the runs into pipelines, bind groups and draws.
+(visible and inside the frustum), in which order (by shader, then the backend's group of
+materials, then mesh), which runs of them become one instanced draw, and the bytes of
+the camera, lights and per-actor blocks (each with its material's record index). It
+creates no GPU object: a backend (the wgpu Renderer, or a GL one) turns the runs into
+pipelines, bind groups and draws.
 
 What a plan leaves to the backend: which bytes differ from what its buffers hold (a
 plan may be executed twice, into two targets, or not at all, so only the backend knows),
@@ -14,7 +15,7 @@ and a material's values (uploaded when `Material.version` moved past the backend
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Hashable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,15 +36,19 @@ from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import MeshData
 from wgshlb.scene.model import Scene
 
-# Which pipeline a material is drawn with, as the backend names it: materials with equal
-# keys share a pipeline, so sorting by it makes each pipeline one contiguous stretch.
-ShaderKey = Callable[[Material], Hashable]
+# Where the backend draws a material from: ((the key of its pipeline, the number of its
+# group of materials), the index of its record in that group). Actors of one group and
+# mesh are one instanced draw; sorting by the pipeline first makes each pipeline one
+# contiguous stretch. One material a group (index 0) draws each material on its own.
+GroupKey = tuple[str, int]
+MaterialGroup = Callable[[Material], tuple[GroupKey, int]]
 
 
 @dataclass(slots=True)  # made once per draw every frame: slots make that cheap
 class Run:
     """One draw: the actors first_instance .. first_instance + instance_count - 1 of the
-    sorted order (their records in `FramePlan.actor_bytes`), sharing material and mesh."""
+    sorted order (their records in `FramePlan.actor_bytes`), sharing a material group
+    (`material` is the first actor's) and a mesh."""
 
     material: Material
     mesh: MeshData
@@ -58,6 +63,7 @@ class FramePlan:
     height: int
     background: tuple[float, float, float, float]
     runs: list[Run]
+    materials: list[Material]  # each material drawn, once
     camera_bytes: bytes  # std140 camera block
     lights_bytes: bytes  # std140 lights block
     actor_bytes: bytes  # one ACTOR_DTYPE record a drawn actor, in run order; may be empty
@@ -66,9 +72,9 @@ class FramePlan:
 
 
 def plan_frame(scene: Scene, actors: list[RenderActor], width: int, height: int,
-               shader_key: ShaderKey) -> FramePlan:
-    """Cull, sort and group the actors and compute the frame's blocks. `shader_key` is
-    asked once per distinct material in view."""
+               material_group: MaterialGroup) -> FramePlan:
+    """Cull, sort and group the actors and compute the frame's blocks. `material_group`
+    is asked once per distinct material in view."""
     start = time.perf_counter()
     stats = FrameStats()
     camera = scene.camera
@@ -78,22 +84,27 @@ def plan_frame(scene: Scene, actors: list[RenderActor], width: int, height: int,
     shown = [a for a in actors if a.visible]
     stats.actors_hidden = len(actors) - len(shown)
     drawn, models = _cull(shown, view, projection, stats)
-    keys: dict[int, Hashable] = {}  # id(material) -> its shader key
+    groups: dict[int, tuple[GroupKey, int]] = {}  # id(material) -> its group and index
+    materials: list[Material] = []
     sort_keys = []
     for actor in drawn:
         material = actor.material
-        key = keys.get(id(material))
-        if key is None:
-            key = keys[id(material)] = shader_key(material)
-        sort_keys.append((key, id(material), actor.mesh_key))
+        group = groups.get(id(material))
+        if group is None:
+            group = groups[id(material)] = material_group(material)
+            materials.append(material)
+        sort_keys.append((group[0], actor.mesh_key))
     order = sorted(range(len(drawn)), key=sort_keys.__getitem__)
     drawn = [drawn[i] for i in order]
     models = models[order] if len(order) else models
+    indices = [groups[id(a.material)][1] for a in drawn]
     stats.lights_sent = len(lights_sent(scene))
-    plan = FramePlan(width, height, scene.background, _runs(drawn, stats),
+    plan = FramePlan(width, height, scene.background,
+                     _runs(drawn, [sort_keys[i] for i in order], stats), materials,
                      camera_record(camera, view, projection).tobytes(),
                      lights_record(scene, view).tobytes(),
-                     actor_records(view, models).tobytes(), stats)
+                     actor_records(view, models, np.array(indices, np.uint32)).tobytes(),
+                     stats)
     plan.seconds = time.perf_counter() - start
     return plan
 
@@ -120,19 +131,19 @@ def _cull(actors: list[RenderActor], view: np.ndarray, projection: np.ndarray,
     return [a for a, keep in zip(actors, inside, strict=True) if keep], models[inside]
 
 
-def _runs(drawn: list[RenderActor], stats: FrameStats) -> list[Run]:
-    """One run per stretch of sorted actors sharing material and mesh."""
+def _runs(drawn: list[RenderActor], keys: list[tuple[GroupKey, str]],
+          stats: FrameStats) -> list[Run]:
+    """One run per stretch of sorted actors sharing a material group and a mesh (`keys`:
+    each actor's group and mesh key)."""
     runs: list[Run] = []
     count = len(drawn)
     instanced = start = 0
     while start < count:
-        actor = drawn[start]
-        material, mesh_key = actor.material, actor.mesh_key
+        actor, key = drawn[start], keys[start]
         end = start + 1
-        while end < count and drawn[end].material is material \
-                and drawn[end].mesh_key == mesh_key:
+        while end < count and keys[end] == key:
             end += 1
-        runs.append(Run(material, actor.mesh, mesh_key, start, end - start))
+        runs.append(Run(actor.material, actor.mesh, actor.mesh_key, start, end - start))
         instanced += end - start > 1
         start = end
     stats.instanced_groups = instanced

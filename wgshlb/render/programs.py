@@ -21,7 +21,7 @@ from typing import Protocol
 import wgpu
 
 from wgshlb.diagnostics import Diagnostic, DiagnosticError
-from wgshlb.glsl.assemble import AssembledShader, assemble_fragment
+from wgshlb.glsl.assemble import AssembledShader, assemble_fragment, records_per_buffer
 from wgshlb.glsl.bindings import FRAGMENT_OUTPUT_LOCATION
 from wgshlb.glsl.compile import IsolatedCompiler
 from wgshlb.glsl.pipeline_state import create_material_pipeline, vertex_module
@@ -77,6 +77,7 @@ class Program:
     layout: LayoutSignature
     serial: int  # creation order: the newest ready program of a name is its last good one
     textures: int = 0  # how many textures its material group holds
+    records: int = 1  # material records a batched program's array holds
     status: Status = Status.PENDING
     diagnostics: list[Diagnostic] = field(default_factory=list)
     names: set[str] = field(default_factory=set)
@@ -108,8 +109,10 @@ class Programs:
 
     def __init__(self, device: wgpu.GPUDevice,
                  layout: Callable[[int], wgpu.GPUPipelineLayout], *,
-                 isolate: bool, background: bool, compiler: Compiler | None = None) -> None:
+                 isolate: bool, background: bool, compiler: Compiler | None = None,
+                 batched: bool = False) -> None:
         self.device = device
+        self.batched = batched  # materials read from arrays of records (render/batches.py)
         self.isolate = isolate or compiler is not None
         self.background = background and self.isolate
         self.errors: dict[str, list[Diagnostic]] = {}  # shader name -> why it failed
@@ -154,7 +157,7 @@ class Programs:
         if state is not None:
             return state
         try:
-            assembled = assemble_fragment(shader)
+            assembled = assemble_fragment(shader, batched=self.batched)
         except DiagnosticError as error:  # the target refuses it (e.g. a block too large)
             if not self.background:
                 raise
@@ -163,7 +166,8 @@ class Programs:
         program = self._programs.get(key)
         if program is None:
             program = Program(key, assembled.glsl, layout_signature(assembled),
-                              next(self._serials), len(shader.textures))
+                              next(self._serials), len(shader.textures),
+                              records_per_buffer(assembled.layout, assembled.target))
             self._programs[key] = program
             program.names.add(shader.name)
             self._start(program, assembled)

@@ -27,8 +27,9 @@ from wgshlb.glsl.bindings import (
 )
 from wgshlb.gpu.device import request_device
 from wgshlb.material import Material
+from wgshlb.render.batches import MaterialArrays
 from wgshlb.render.frame_data import ACTOR_DTYPE, CAMERA_DTYPE, LIGHTS_DTYPE
-from wgshlb.render.plan import FramePlan, Run, plan_frame
+from wgshlb.render.plan import FramePlan, GroupKey, Run, plan_frame
 from wgshlb.render.programs import (
     FAILED,
     PENDING,
@@ -62,6 +63,10 @@ _UNIFORM = wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST
 # How a draw shows its material: with its own shader, with the last good version of it,
 # or with the fallback.
 OWN, STALE, FALLBACK = 0, 1, 2
+# How materials reach the shaders: all of a program's (and texture set's) in one array of
+# records, indexed by the actor's record (render/batches.py), or each in its own buffer
+# and bind group.
+BINDINGS = ("batched", "per-material")
 _STAGES = wgpu.ShaderStage.VERTEX | wgpu.ShaderStage.FRAGMENT
 
 
@@ -119,10 +124,16 @@ class Renderer:
       `shader_errors` holds the failures.
     - `compiler`: an object with IsolatedCompiler's submit/result/wait/compile API to use
       instead of starting one (not closed by the renderer).
+    - `binding`: "batched" (the default) or "per-material" (see BINDINGS).
     """
 
     def __init__(self, device: wgpu.GPUDevice | None = None, isolate: bool = True,
-                 background: bool = False, compiler: Compiler | None = None) -> None:
+                 background: bool = False, compiler: Compiler | None = None,
+                 binding: str = "batched") -> None:
+        if binding not in BINDINGS:
+            raise ValueError(f"binding must be one of {', '.join(BINDINGS)}, not {binding!r}")
+        self.binding = binding
+        self.batched = binding == "batched"
         self.device = device or request_device()
         frame_layout = self.device.create_bind_group_layout(entries=[
             {"binding": CAMERA_BINDING, "visibility": _STAGES, "buffer": {"type": "uniform"}},
@@ -137,10 +148,12 @@ class Renderer:
         self._material_layouts: dict[int, wgpu.GPUBindGroupLayout] = {}
         self._pipeline_layouts: dict[int, wgpu.GPUPipelineLayout] = {}
         self._programs = Programs(self.device, self._pipeline_layout, isolate=isolate,
-                                  background=background, compiler=compiler)
+                                  background=background, compiler=compiler,
+                                  batched=self.batched)
         self._states = self._programs.states
         self._textures = TextureCache(self.device)
         self._materials = MaterialCache(self.device, self._material_layout, self._textures)
+        self._arrays = MaterialArrays(self.device, self._material_layout, self._textures)
         self._meshes = MeshCache(self.device)
         self._targets = TargetPool(self.device)
         self._camera_buffer = self.device.create_buffer(size=CAMERA_DTYPE.itemsize, usage=_UNIFORM)
@@ -195,6 +208,7 @@ class Renderer:
         """Stop the compile worker and release the cached GPU objects."""
         self._programs.close()
         self._materials.clear()
+        self._arrays.clear()
         self._textures.clear()
         self._meshes.clear()
         self._targets.clear()
@@ -207,7 +221,8 @@ class Renderer:
     def gpu_object_counts(self) -> dict[str, int]:
         """Live cache entries: materials, meshes, textures, shaders (Shader objects seen),
         programs (distinct GLSL), pipelines, compiles_pending, targets, depth_buffers."""
-        return {"materials": len(self._materials), "meshes": len(self._meshes),
+        return {"materials": len(self._arrays) if self.batched else len(self._materials),
+                "meshes": len(self._meshes),
                 "textures": len(self._textures),
                 **self._programs.counts(), **self._targets.counts()}
 
@@ -230,20 +245,35 @@ class Renderer:
         block layout, else the fallback. A blocking renderer raises the failure."""
         if state.program.status is FAILED and not self._programs.background:
             raise DiagnosticError(state.program.diagnostics)
-        gpu = self._materials.get(material)
-        if gpu is not None and gpu.last_good is not None:
-            return gpu.last_good
+        last = self._last_good_of(material)
+        if last is not None:
+            return last
         named = self._programs.last_good(state.name)
         if named is not None and named.layout == state.layout:
             return named
         return self._programs.fallback
 
-    def _shader_key(self, material: Material) -> str:
-        """The plan's sort key: the key of the program the material is drawn with."""
-        state = self._states.get(id(material.shader))
-        if state is not None and state.program.status is READY:
-            return state.program.key
-        return self._choose(material)[0].key
+    def _last_good_of(self, material: Material) -> Program | None:
+        """The program the material was last drawn with as its own shader's."""
+        if self.batched:
+            slot = self._arrays.get(material)
+            return None if slot is None else slot.program
+        gpu = self._materials.get(material)
+        return None if gpu is None else gpu.last_good
+
+    def _material_group(self, material: Material) -> tuple[GroupKey, int]:
+        """The plan's question: the program the material is drawn with now, the group of
+        materials it is drawn in, and its record's index there. Per material: a group of
+        its own. Batched: its slot in the batch of that program and its textures (a
+        stand-in is its last good program, where it still has the slot it was drawn
+        from, with the bytes written for that layout)."""
+        program, state = self._choose(material)
+        if program is self._programs.fallback:
+            return (program.key, 0), 0
+        if not self.batched:
+            return (program.key, id(material)), 0
+        number, index = self._arrays.place(material, program)
+        return (program.key, number), index
 
     def pipeline_for(self, material: Material, color_format: str, sample_count: int,
                      stats: FrameStats) -> wgpu.GPURenderPipeline:
@@ -299,7 +329,7 @@ class Renderer:
         the pipeline each is drawn with now. Collects finished background compiles
         first; a blocking renderer compiles each new shader here."""
         self._programs.poll()
-        return plan_frame(scene, actors, width, height, self._shader_key)
+        return plan_frame(scene, actors, width, height, self._material_group)
 
     def execute(self, plan: FramePlan, target: FrameTarget) -> DrawnFrame:
         """Upload what changed, encode the planned draws into `target` and submit;
@@ -310,6 +340,8 @@ class Renderer:
         start = time.perf_counter()
         stats = replace(plan.stats)
         self.upload(plan, stats)
+        if self.batched:
+            self.upload_records(plan, stats)
         draws = self.draw_commands(plan, target, stats)
         planned = time.perf_counter()
         encoder = self.device.create_command_encoder()
@@ -346,6 +378,21 @@ class Renderer:
             stats.actor_bytes += len(data)
             self._actor_bytes = data
 
+    def upload_records(self, plan: FramePlan, stats: FrameStats) -> None:
+        """Batched: write the records of the materials in view whose values changed. A
+        material drawn with a stand-in reading another block layout keeps the bytes it
+        had (they would be misread)."""
+        fallback = self._programs.fallback
+        for material in plan.materials:
+            program, state = self._choose(material)
+            if program is fallback:
+                continue
+            if program is state.program:
+                self._arrays.upload(material, stats)
+                self._arrays.slots[id(material)].program = program
+            elif program.layout == state.layout:
+                self._arrays.upload(material, stats)
+
     def draw_commands(self, plan: FramePlan, target: FrameTarget,
                       stats: FrameStats) -> list[DrawCommand]:
         """The plan's runs as draws into targets like `target`, naming the pipeline, bind
@@ -369,7 +416,12 @@ class Renderer:
                 program, state = self._choose(material)
                 pipeline = program.pipelines.get(variant) or self._programs.pipeline(
                     program, target.format, target.sample_count, stats)
-                if program is state.program:
+                if self.batched and program is not fallback:
+                    group = self._arrays.bind_group(material, stats)
+                    drawn_as = OWN if program is state.program else STALE
+                    if drawn_as:
+                        unready.add(state.program)
+                elif program is state.program:
                     binding = materials.get(id(material))
                     if binding is None or binding.version != material.version:
                         binding = self._materials.binding(material, stats)

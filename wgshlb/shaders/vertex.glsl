@@ -7,6 +7,7 @@
 struct Actor {
     mat4 modelViewMatrix;
     mat4 normalMatrix;  // inverse transpose of the model-view matrix (Ds)
+    uint materialIndex;  // its material's record in the draw's array (batched materials)
 };
 
 $actors_layout readonly buffer Actors {
@@ -26,5 +27,6 @@ void main() {
     gNormal = mat3(actor.normalMatrix) * vertexNormal;
     gColor = vertexColor;
     gTexCoord = vertexTexCoord;
+    wgshlb_materialIndex = actor.materialIndex;
     gl_Position = camera.projectionMatrix * P;
 }
