@@ -10,7 +10,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -144,6 +144,22 @@ class Driver:
         for key in reversed(keys):
             self.io.add_key_event(key, False)
             self.frame()
+
+    def like_a_window(self, until: Callable[[], bool], seconds: float = 30.0) -> bool:
+        """Run as the window's loop does: poll the files on a timer, draw only when the
+        editor asked for a frame; stop once `until()` holds (True) or time is up."""
+        deadline = time.perf_counter() + seconds
+        seen = self.editor.frames_requested
+        while time.perf_counter() < deadline:
+            if until():
+                return True
+            self.editor.poll_files()
+            if self.editor.frames_requested != seen:
+                seen = self.editor.frames_requested
+                self.editor.canvas.draw()
+            else:
+                time.sleep(0.01)
+        return until()
 
     def viewport(self) -> np.ndarray:
         """The viewport's pixels, as imgui shows them."""
@@ -329,6 +345,20 @@ def test_hot_reload_redraws_and_a_broken_edit_keeps_the_last_good_version(
     assert not list(editor.diagnostics())
     assert float(red["gain"]) == 0.5
     assert np.allclose(ui.color_of("left box"), [0.4, 0.1, 0.1], atol=2 / 255)
+
+
+def test_a_save_reaches_the_pixels_with_no_input(ui: Driver, tmp_path: Path) -> None:
+    """No frame is forced: the file poll, the reload, the compile in the background and
+    the frame that shows its answer all follow from the save alone."""
+    shlb = tmp_path / "shaders" / "flat.shlb"
+    temporary = shlb.with_suffix(".tmp")
+    temporary.write_text(FLAT.replace("vec3 c = material.Base.rgb * material.gain;",
+                                      "vec3 c = vec3(0.0, 0.0, 1.0);"))
+    temporary.replace(shlb)  # an editor's atomic save
+    assert ui.like_a_window(lambda: np.allclose(ui.color_of("left box"), [0, 0, 1],
+                                                atol=1 / 255))
+    frames = ui.editor.frames
+    assert not ui.like_a_window(lambda: ui.editor.frames > frames, seconds=0.6)  # then idle
 
 
 def test_the_real_window_under_xvfb_writes_a_screenshot(tmp_path: Path) -> None:

@@ -135,6 +135,7 @@ class Editor:
         self.closed = False
         self.title = ""
         self.frames = 0
+        self.frames_requested = 0
         self.last_frame: np.ndarray | None = None  # the window's pixels, when captured
         # Where named widgets were drawn in the last frame (x0, y0, x1, y1): for tests
         # and UI automation, which click them.
@@ -215,6 +216,12 @@ class Editor:
     def changed(self) -> None:
         """Something the viewport or the panels show changed: draw again."""
         self._dirty = True
+        self.request_frame()
+
+    def request_frame(self) -> None:
+        """Ask the canvas for a frame (counted in `frames_requested`: a test sees what a
+        window's loop would draw)."""
+        self.frames_requested += 1
         self.canvas.request_draw()  # type: ignore[attr-defined]
 
     def undo(self) -> None:
@@ -228,7 +235,7 @@ class Editor:
     # --- the frame ---
 
     def _on_input(self, event: dict) -> None:
-        self.canvas.request_draw()  # type: ignore[attr-defined]
+        self.request_frame()
 
     def poll_files(self) -> None:
         """Reload the shader files changed since the last poll (at most every
@@ -243,21 +250,13 @@ class Editor:
             self.session.reload(path)
             self.changed()
 
-    def poll(self) -> None:
-        """Before a frame: changed files, and background compiles still to come (each
-        answer is shown by a frame, so frames go on while any is pending)."""
-        self.poll_files()
-        if self.renderer.gpu_object_counts()["compiles_pending"]:
-            self._dirty = True
-            self.canvas.request_draw()  # type: ignore[attr-defined]
-
     def layout(self) -> Layout:
         width, height = self.canvas.get_logical_size()  # type: ignore[attr-defined]
         return Layout(width, height, imgui.get_frame_height())
 
     def draw_frame(self) -> None:
         """rendercanvas's draw callback: the UI and the viewport into the surface."""
-        self.poll()
+        self.poll_files()
         texture = self.context.get_current_texture()
         encoder = self.renderer.device.create_command_encoder()
         # imgui's pass loads what is there: clear the surface first.
@@ -267,6 +266,11 @@ class Editor:
         self.renderer.device.queue.submit([encoder.finish()])
         self.gui.render()
         self.frames += 1
+        # A compile still to come, submitted by this frame's viewport or before: its
+        # answer is collected, and shown, by a frame, so frames go on until it arrives.
+        if self.renderer.gpu_object_counts()["compiles_pending"]:
+            self._dirty = True
+            self.request_frame()
         if self._capture:
             # The window's pixels, as the 8-bit surface holds them.
             self.last_frame = np.round(read_image(self.renderer.device, texture) * 255
@@ -278,7 +282,7 @@ class Editor:
     def ask_to_quit(self) -> None:
         """The window's close button: quit, or ask first with unsaved changes."""
         panels.request_quit(self)
-        self.canvas.request_draw()  # type: ignore[attr-defined]
+        self.request_frame()
 
     def _build_ui(self) -> None:
         layout = self.layout()
@@ -333,7 +337,10 @@ class Editor:
     def _viewport_panel(self, layout: Layout) -> None:
         x, y, w, h = layout.rect("Viewport")
         panels.place(x, y, w, h)
-        flags = imgui.WindowFlags_.no_scrollbar | imgui.WindowFlags_.no_scroll_with_mouse
+        # No background under the image: on a software rasterizer filling it again costs
+        # a quarter of the UI's frame (measured 18 -> 13 ms on lavapipe).
+        flags = (imgui.WindowFlags_.no_scrollbar | imgui.WindowFlags_.no_scroll_with_mouse
+                 | imgui.WindowFlags_.no_background)
         imgui.begin("Viewport", None, panels.FIXED | flags)
         available = imgui.get_content_region_avail()
         width, height = max(int(available.x), 1), max(int(available.y), 1)

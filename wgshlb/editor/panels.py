@@ -4,6 +4,7 @@ save as, rename, quit with unsaved changes). Each is built every frame from the 
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -185,11 +186,23 @@ def material_target(editor: Editor, actor: int) -> None:
         imgui.end_drag_drop_target()
 
 
+def visible_rows(count: int) -> Iterator[int]:
+    """The rows of a long list that the window shows now, to be drawn as they come
+    (imgui's list clipper measures the first): a scene of thousands of actors costs the
+    rows on screen, not all of them."""
+    clipper = imgui.ListClipper()
+    clipper.begin(count)
+    while clipper.step():
+        yield from range(clipper.display_start, clipper.display_end)
+
+
 def hierarchy(editor: Editor, layout: Layout) -> None:
     session = editor.session
     begin("Hierarchy", layout)
     imgui.separator_text("Actors")
-    for index, actor in enumerate(list(session.actors)):
+    actors = list(session.actors)
+    for index in visible_rows(len(actors)):
+        actor = actors[index]
         imgui.push_id(f"actor{index}")
         changed, visible = imgui.checkbox("##visible", actor.visible)
         editor.mark(f"visible:{actor.name}")
@@ -254,7 +267,8 @@ def assets(editor: Editor, layout: Layout) -> None:
     begin("Assets", layout)
     imgui.separator_text("Materials")
     names = list(session.materials)
-    for index, name in enumerate(names):
+    for index in visible_rows(len(names)):
+        name = names[index]
         chosen = editor.material_name() == name
         if imgui.selectable(f"{name}  ({session.materials[name].shader.name})", chosen)[0]:
             editor.chosen_material = name
