@@ -20,7 +20,8 @@ from wgshlb.glsl.targets import VULKAN
 from wgshlb.language.library import Library, load_library, parse_source
 from wgshlb.language.model import Shader
 from wgshlb.material import Material
-from wgshlb.render.renderer import Renderer
+from wgshlb.render.frame_data import ACTOR_DTYPE
+from wgshlb.render.renderer import Renderer, changed_ranges
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import builtin_mesh
 from wgshlb.scene.model import Camera, Light, Scene
@@ -206,3 +207,27 @@ def test_render_frames_and_binding_on_the_command_line(tmp_path: Path) -> None:
     assert int(rows["batched"]["bind group switches"]) == 3
     same = [np.asarray(PilImage.open(tmp_path / f"{b}.png"), np.int16) for b in rows]
     assert np.abs(same[0] - same[1]).max() <= 1
+
+
+def test_a_frame_where_one_actor_moved_uploads_one_record(renderer: Renderer,
+                                                          library: Library) -> None:
+    materials = [Material(library.shaders["Toon"]) for _ in range(50)]
+    actors = grid(materials, ["sphere"])
+    far = Scene(camera=Camera(fov=40.0, position=(0.0, 0.0, 30.0)), lights=SCENE.lights)
+    renderer.render(far, actors, 48, 48)
+    assert renderer.render(far, actors, 48, 48).stats.bytes_uploaded == 0
+    actors[20].position = (actors[20].position[0] + 0.01, *actors[20].position[1:])
+    stats = renderer.render(far, actors, 48, 48).stats
+    assert stats.actor_bytes == ACTOR_DTYPE.itemsize  # one record, the moved actor's
+    assert stats.material_bytes == 0 and stats.frame_bytes == 0
+
+
+def test_changed_ranges_of_records() -> None:
+    old = bytes(range(40))
+    new = bytearray(old)
+    new[5] ^= 1  # record 1 (bytes 4..7)
+    new[9] ^= 1  # record 2: joins record 1 in one range
+    new[30] ^= 1  # record 7
+    assert changed_ranges(old, bytes(new), 4) == [(4, 12), (28, 32)]
+    assert changed_ranges(old, old, 4) == []
+    assert changed_ranges(old, old[:36], 4) == [(0, 36)]

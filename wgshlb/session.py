@@ -106,6 +106,7 @@ from wgshlb.scene.build import (
     RenderActor,
     build_scene,
     load_mesh,
+    lod_kind,
     render_actor,
 )
 from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError
@@ -382,14 +383,14 @@ class Session:
             return (model.name, model.material, model.position, model.rotation, model.scale,
                     model.visible, model.mesh, model.tessellation, drawn.name, drawn.material,
                     drawn.position, drawn.rotation, drawn.scale, drawn.visible, drawn.mesh,
-                    drawn.mesh_key)
+                    drawn.mesh_key, drawn.lod)
 
         def apply(record: object) -> None:
             assert isinstance(record, tuple)
             (model.name, model.material, model.position, model.rotation, model.scale,
              model.visible, model.mesh, model.tessellation, drawn.name, drawn.material,
              drawn.position, drawn.rotation, drawn.scale, drawn.visible, drawn.mesh,
-             drawn.mesh_key) = record
+             drawn.mesh_key, drawn.lod) = record
 
         self._touch(("actor", id(drawn)), capture, apply)
 
@@ -604,7 +605,7 @@ class Session:
             self._touch_actor(drawn)
             model = self._models[id(drawn)]
             model.mesh, model.tessellation = mesh, tessellation
-            drawn.mesh, drawn.mesh_key = data, key
+            drawn.mesh, drawn.mesh_key, drawn.lod = data, key, lod_kind(mesh, tessellation)
 
     def remove_actor(self, actor: ActorRef) -> None:
         index = self.actor_index(actor)

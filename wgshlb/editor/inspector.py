@@ -71,13 +71,18 @@ def actor_inspector(editor: Editor, index: int) -> None:
     if changed:
         editor.apply("set mesh", lambda: session.set_mesh(index, meshes[chosen]))
     if model.mesh in DEFAULT_TESSELLATION:
-        level = model.tessellation or DEFAULT_TESSELLATION[model.mesh]
-        low, high = ((0, SPHERE_MAX_LEVEL) if model.mesh == "sphere"
-                     else (MIN_SEGMENTS, MAX_SEGMENTS))
-        changed, level = imgui.slider_int("tessellation", level, low, high)
+        # auto: the level of detail its size on screen needs, chosen every frame.
+        changed, auto = imgui.checkbox("auto level of detail", model.tessellation is None)
         if changed:
-            editor.apply("set tessellation", lambda: session.set_mesh(
-                index, model.mesh, level), grouped=True)
+            level = None if auto else DEFAULT_TESSELLATION[model.mesh]
+            editor.apply("set tessellation", lambda: session.set_mesh(index, model.mesh, level))
+        elif model.tessellation is not None:
+            low, high = ((0, SPHERE_MAX_LEVEL) if model.mesh == "sphere"
+                         else (MIN_SEGMENTS, MAX_SEGMENTS))
+            changed, level = imgui.slider_int("tessellation", model.tessellation, low, high)
+            if changed:
+                editor.apply("set tessellation", lambda: session.set_mesh(
+                    index, model.mesh, level), grouped=True)
     names = list(session.materials)
     current = next(i for i, m in enumerate(session.materials.values()) if m is actor.material)
     changed, chosen = imgui.combo("material", current, names)

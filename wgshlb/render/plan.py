@@ -31,10 +31,11 @@ from wgshlb.render.frame_data import (
     model_matrices,
     projection_matrix,
 )
+from wgshlb.render.lod import levels_for, lod_mesh, projected_radii
 from wgshlb.render.stats import FrameStats
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import MeshData
-from wgshlb.scene.model import Scene
+from wgshlb.scene.model import Camera, Scene
 
 # Where the backend draws a material from: ((the key of its pipeline, the number of its
 # group of materials), the index of its record in that group). Actors of one group and
@@ -83,24 +84,26 @@ def plan_frame(scene: Scene, actors: list[RenderActor], width: int, height: int,
     projection = projection_matrix(camera, width / height)
     shown = [a for a in actors if a.visible]
     stats.actors_hidden = len(actors) - len(shown)
-    drawn, models = _cull(shown, view, projection, stats)
+    drawn, models, depths, radii = _cull(shown, view, projection, stats)
+    meshes = _level_of_detail(drawn, camera, depths, radii, height)
     groups: dict[int, tuple[GroupKey, int]] = {}  # id(material) -> its group and index
     materials: list[Material] = []
     sort_keys = []
-    for actor in drawn:
+    for actor, (_, mesh_key) in zip(drawn, meshes, strict=True):
         material = actor.material
         group = groups.get(id(material))
         if group is None:
             group = groups[id(material)] = material_group(material)
             materials.append(material)
-        sort_keys.append((group[0], actor.mesh_key))
+        sort_keys.append((group[0], mesh_key))
     order = sorted(range(len(drawn)), key=sort_keys.__getitem__)
     drawn = [drawn[i] for i in order]
+    meshes = [meshes[i] for i in order]
     models = models[order] if len(order) else models
     indices = [groups[id(a.material)][1] for a in drawn]
     stats.lights_sent = len(lights_sent(scene))
     plan = FramePlan(width, height, scene.background,
-                     _runs(drawn, [sort_keys[i] for i in order], stats), materials,
+                     _runs(drawn, meshes, [sort_keys[i] for i in order], stats), materials,
                      camera_record(camera, view, projection).tobytes(),
                      lights_record(scene, view).tobytes(),
                      actor_records(view, models, np.array(indices, np.uint32)).tobytes(),
@@ -110,11 +113,12 @@ def plan_frame(scene: Scene, actors: list[RenderActor], width: int, height: int,
 
 
 def _cull(actors: list[RenderActor], view: np.ndarray, projection: np.ndarray,
-          stats: FrameStats) -> tuple[list[RenderActor], np.ndarray]:
-    """The actors whose bounding sphere touches the frustum, and their model matrices
-    (float64, all actors at once)."""
+          stats: FrameStats) -> tuple[list[RenderActor], np.ndarray, np.ndarray, np.ndarray]:
+    """The actors whose bounding sphere touches the frustum, with their model matrices
+    (float64, all actors at once), their centers' depths along the view and their
+    bounding radii."""
     if not actors:
-        return [], np.zeros((0, 4, 4))
+        return [], np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0)
     models = model_matrices(
         np.array([a.position for a in actors], dtype=np.float64),
         np.array([a.rotation for a in actors], dtype=np.float64),
@@ -128,13 +132,31 @@ def _cull(actors: list[RenderActor], view: np.ndarray, projection: np.ndarray,
     distances = eye @ planes[:, :3].T + planes[:, 3]
     inside = (distances >= -radii[:, None]).all(axis=1)
     stats.actors_culled = int((~inside).sum())
-    return [a for a, keep in zip(actors, inside, strict=True) if keep], models[inside]
+    return ([a for a, keep in zip(actors, inside, strict=True) if keep], models[inside],
+            -eye[inside, 2], radii[inside])
 
 
-def _runs(drawn: list[RenderActor], keys: list[tuple[GroupKey, str]],
-          stats: FrameStats) -> list[Run]:
+def _level_of_detail(drawn: list[RenderActor], camera: Camera, depths: np.ndarray,
+                     radii: np.ndarray, height: int) -> list[tuple[MeshData, str]]:
+    """The mesh each actor is drawn with: its own, or for a tessellation of "auto" the
+    level render/lod.py chooses for its size on screen."""
+    meshes = [(a.mesh, a.mesh_key) for a in drawn]
+    kinds: dict[str, list[int]] = {}
+    for index, actor in enumerate(drawn):
+        if actor.lod is not None:
+            kinds.setdefault(actor.lod, []).append(index)
+    for kind, indices in kinds.items():
+        where = np.array(indices)
+        levels = levels_for(kind, projected_radii(camera, radii[where], depths[where], height))
+        for index, level in zip(indices, levels.tolist(), strict=True):
+            meshes[index] = (lod_mesh(kind, level), f"{kind}:{level}")
+    return meshes
+
+
+def _runs(drawn: list[RenderActor], meshes: list[tuple[MeshData, str]],
+          keys: list[tuple[GroupKey, str]], stats: FrameStats) -> list[Run]:
     """One run per stretch of sorted actors sharing a material group and a mesh (`keys`:
-    each actor's group and mesh key)."""
+    each actor's group and mesh key; `meshes`: the mesh each is drawn with)."""
     runs: list[Run] = []
     count = len(drawn)
     instanced = start = 0
@@ -143,7 +165,7 @@ def _runs(drawn: list[RenderActor], keys: list[tuple[GroupKey, str]],
         end = start + 1
         while end < count and keys[end] == key:
             end += 1
-        runs.append(Run(actor.material, actor.mesh, actor.mesh_key, start, end - start))
+        runs.append(Run(actor.material, *meshes[start], start, end - start))
         instanced += end - start > 1
         start = end
     stats.instanced_groups = instanced

@@ -82,6 +82,23 @@ class DrawCommand:
     mesh: GpuMesh | None = None
 
 
+def changed_ranges(old: bytes, new: bytes, record: int) -> list[tuple[int, int]]:
+    """The byte ranges of whole `record`-sized records where `new` differs from `old`
+    (everything when their sizes differ), each run of changed records one range: a frame
+    where one actor moved writes one record."""
+    if len(old) != len(new):
+        return [(0, len(new))]
+    rows = np.frombuffer(new, np.uint8).reshape(-1, record)
+    changed = np.flatnonzero((rows != np.frombuffer(old, np.uint8).reshape(-1, record))
+                             .any(axis=1))
+    if not len(changed):
+        return []
+    breaks = np.flatnonzero(np.diff(changed) > 1)
+    starts = np.concatenate([changed[:1], changed[breaks + 1]])
+    ends = np.concatenate([changed[breaks], changed[-1:]]) + 1
+    return [(int(a) * record, int(b) * record) for a, b in zip(starts, ends, strict=True)]
+
+
 def encode_draws(pass_: wgpu.GPURenderPassEncoder, draws: list[DrawCommand]) -> None:
     for draw in draws:
         if draw.pipeline is not None:
@@ -374,8 +391,9 @@ class Renderer:
                 max(len(data), 2 * self._actor_buffer.size))
             self._actor_bytes = b""
         if data != self._actor_bytes:
-            self.device.queue.write_buffer(self._actor_buffer, 0, data)
-            stats.actor_bytes += len(data)
+            for start, end in changed_ranges(self._actor_bytes, data, ACTOR_DTYPE.itemsize):
+                self.device.queue.write_buffer(self._actor_buffer, start, data[start:end])
+                stats.actor_bytes += end - start
             self._actor_bytes = data
 
     def upload_records(self, plan: FramePlan, stats: FrameStats) -> None:

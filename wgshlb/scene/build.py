@@ -12,7 +12,14 @@ from wgshlb.glsl.targets import DEFAULT_TARGET
 from wgshlb.language.cache import ParseCache
 from wgshlb.language.library import Library, load_library
 from wgshlb.material import Material, MaterialValueError, MaterialValuesError
-from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError, builtin_mesh, load_obj
+from wgshlb.scene.meshes import (
+    BUILTIN_MESHES,
+    DEFAULT_TESSELLATION,
+    MeshData,
+    MeshError,
+    builtin_mesh,
+    load_obj,
+)
 from wgshlb.scene.model import Actor
 from wgshlb.scene.scene_file import SceneFile
 from wgshlb.texture.texture import TextureValueError, default_problems, texture_value
@@ -33,6 +40,7 @@ class RenderActor:
     rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     visible: bool = True
+    lod: str | None = None  # a built-in mesh kind drawn at the level its size needs
 
 
 @dataclass
@@ -137,9 +145,17 @@ def _mesh(file: SceneFile, kind: str, tessellation: int | None, index: int,
 
 
 def render_actor(actor: Actor, mesh_key: str, mesh: MeshData, material: Material) -> RenderActor:
-    """The RenderActor of a scene actor, with its mesh and its Material."""
+    """The RenderActor of a scene actor, with its mesh and its Material. A built-in mesh
+    that takes a tessellation and is given none is drawn at the level of detail its size
+    on screen needs (the renderer's choice); `mesh` is then its default level."""
     return RenderActor(actor.name, mesh, mesh_key, material, actor.position, actor.rotation,
-                       actor.scale, actor.visible)
+                       actor.scale, actor.visible, lod_kind(actor.mesh, actor.tessellation))
+
+
+def lod_kind(mesh: str, tessellation: int | None) -> str | None:
+    """The kind a renderer chooses the level of: a built-in mesh that takes a
+    tessellation and was given none ("auto")."""
+    return mesh if tessellation is None and mesh in DEFAULT_TESSELLATION else None
 
 
 def build_scene(file: SceneFile, cache: ParseCache | None = None,

@@ -55,7 +55,9 @@ class Actor:
     rotation: Vec3 = (0.0, 0.0, 0.0)  # degrees about X, then Y, then Z
     scale: Vec3 = (1.0, 1.0, 1.0)
     visible: bool = True
-    tessellation: int | None = None  # for the built-in meshes that take one
+    # For the built-in meshes that take one; None ("auto" in a scene file): the level
+    # of detail its size on screen needs, chosen by the renderer each frame.
+    tessellation: int | None = None
 
 
 @dataclass

@@ -265,7 +265,9 @@ def _actor(file: SceneFile, table: dict, index: int, materials: dict) -> Actor:
         rotation=read.vector("rotation", default.rotation, 3),
         scale=read.vector("scale", default.scale, 3),
         visible=read.flag("visible", default.visible),
-        tessellation=read.integer("tessellation", None),
+        # "auto" (as an omitted one): the renderer's level of detail for its size.
+        tessellation=None if table.get("tessellation") == "auto"
+        else read.integer("tessellation", None),
     )
 
 
