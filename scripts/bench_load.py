@@ -141,6 +141,36 @@ def main() -> None:
             samples = [first_frame(environment) for _ in range(max(args.repeats // 2, 1))]
             medians = [statistics.median(s[c] for s in samples) for c in columns]
             print(f"{name:<30}" + "".join(f"{m:>14.3f}" for m in medians))
+    cold_start(args.repeats)
+
+
+def render_seconds(environment: dict[str, str], output: Path) -> float:
+    """`wgshlb render assets/scenes/demo.toml` as a whole process, in seconds."""
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "wgshlb", "render", "assets/scenes/demo.toml", "-o",
+                    str(output)], cwd=ROOT, env=environment, capture_output=True, check=True,
+                   timeout=300)
+    return time.perf_counter() - start
+
+
+def cold_start(repeats: int) -> None:
+    """The whole command, first run (empty parse cache, proven-shader store and Mesa
+    shader cache) and run again (all three warm)."""
+    print(f"\n`wgshlb render assets/scenes/demo.toml` end to end (960x400), seconds, median "
+          f"of {repeats}:")
+    base = {k: v for k, v in os.environ.items()
+            if not k.startswith("MESA_SHADER_CACHE") and k != "WGSHLB_CACHE_DIR"}
+    first, again = [], []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as folder:
+            environment = {**base, "WGSHLB_CACHE_DIR": f"{folder}/wgshlb",
+                           "MESA_SHADER_CACHE_DIR": f"{folder}/mesa"}
+            first.append(render_seconds(environment, Path(folder) / "demo.png"))
+            again.append(render_seconds(environment, Path(folder) / "demo.png"))
+    print(f"{'first run':<12}{statistics.median(first):>8.2f}   "
+          f"({', '.join(f'{t:.2f}' for t in first)})")
+    print(f"{'run again':<12}{statistics.median(again):>8.2f}   "
+          f"({', '.join(f'{t:.2f}' for t in again)})")
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -19,6 +20,7 @@ from wgshlb.diagnostics import Diagnostic, DiagnosticError
 from wgshlb.glsl.assemble import AssembledShader, assemble_fragment
 from wgshlb.glsl.compile import CompilerUnavailable, IsolatedCompiler
 from wgshlb.glsl.glslang_check import GlslangUnavailable, glslang_diagnostics
+from wgshlb.glsl.proven import ProvenShaders
 from wgshlb.glsl.targets import DEFAULT_TARGET, TARGETS, VULKAN, Target
 from wgshlb.gpu.device import NoAdapterError
 from wgshlb.language.cache import default_cache
@@ -283,6 +285,23 @@ def _timed_frames(renderer: Renderer, session: Session, width: int, height: int,
                     strict=True))
 
 
+def _early_compiler(session: Session, proven: ProvenShaders | None,
+                    batched: bool) -> contextlib.AbstractContextManager[IsolatedCompiler | None]:
+    """A compile worker started now, while the renderer creates its device, if a shader
+    the scene draws is not proven safe yet; else none is started at all."""
+    shaders = {id(a.material.shader): a.material.shader for a in session.actors}
+    for shader in shaders.values():
+        try:
+            glsl = assemble_fragment(shader, batched=batched).glsl
+        except DiagnosticError:  # the renderer reports it
+            continue
+        if proven is None or glsl not in proven:
+            compiler = IsolatedCompiler()
+            compiler.warm_up()
+            return compiler
+    return contextlib.nullcontext()
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     if args.size and min(args.size) < 1:
         raise UsageError(f"--size must be positive, got {args.size[0]} {args.size[1]}")
@@ -292,7 +311,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     session = Session.open(args.scene, cache, root)
     _print_diagnostics(session.file.warnings)
     width, height = args.size or session.scene.size
-    with Renderer(binding=args.binding) as renderer:
+    # Scenes under --root are untrusted: every shader goes through the worker.
+    proven = None if root is not None else ProvenShaders.default()
+    with _early_compiler(session, proven, args.binding == "batched") as compiler, \
+            Renderer(binding=args.binding, compiler=compiler, proven=proven) as renderer:
         largest = renderer.device.limits["max-texture-dimension-2d"]
         if max(width, height) > largest:
             limit = f"this adapter's images are at most {largest} pixels a side"

@@ -122,6 +122,17 @@ class IsolatedCompiler:
         assert diagnostics is not None  # without a timeout, wait returns only a result
         return diagnostics
 
+    def warm_up(self) -> None:
+        """Start the worker now, before any request: it imports wgpu and creates its
+        device while the caller creates its own. A failure to start is reported at the
+        first request."""
+        with self._changed:
+            if self._worker is None and self._fatal is None:
+                try:
+                    self._worker = self._start()
+                except OSError:
+                    return
+
     def submit(self, assembled: AssembledShader) -> int:
         """Queue a shader for compiling; returns its request id without waiting."""
         with self._changed:

@@ -6,6 +6,12 @@ import os
 import tempfile
 
 import wgpu
+from wgpu.backends.wgpu_native._ffi import ffi
+
+from wgshlb.gpu import ffi_types
+
+# wgpu-py's descriptors cost cffi a parse each: the fast path saves most of a first frame.
+ffi_types.install(ffi)
 
 INSTALL_HINT = (
     "no Vulkan adapter found: install a Vulkan driver "

@@ -25,6 +25,7 @@ from wgshlb.glsl.assemble import AssembledShader, assemble_fragment, records_per
 from wgshlb.glsl.bindings import FRAGMENT_OUTPUT_LOCATION
 from wgshlb.glsl.compile import IsolatedCompiler
 from wgshlb.glsl.pipeline_state import create_material_pipeline, vertex_module
+from wgshlb.glsl.proven import ProvenShaders
 from wgshlb.language.model import Shader
 from wgshlb.render.stats import FrameStats
 
@@ -105,14 +106,17 @@ class Programs:
       naga abort would end the process);
     - `isolate`, not `background`: compiled in the worker at first sight, blocking;
     - `isolate` and `background`: submitted to the worker; `poll()` collects answers.
+    With `proven` (glsl/proven.py), a GLSL text the worker passed before is ready without
+    it, and each one it passes now is remembered.
     """
 
     def __init__(self, device: wgpu.GPUDevice,
                  layout: Callable[[int], wgpu.GPUPipelineLayout], *,
                  isolate: bool, background: bool, compiler: Compiler | None = None,
-                 batched: bool = False) -> None:
+                 batched: bool = False, proven: ProvenShaders | None = None) -> None:
         self.device = device
         self.batched = batched  # materials read from arrays of records (render/batches.py)
+        self._proven = proven
         self.isolate = isolate or compiler is not None
         self.background = background and self.isolate
         self.errors: dict[str, list[Diagnostic]] = {}  # shader name -> why it failed
@@ -200,12 +204,18 @@ class Programs:
         return program
 
     def _start(self, program: Program, assembled: AssembledShader) -> None:
-        if not self.isolate:
+        if not self.isolate or (self._proven is not None and program.glsl in self._proven):
             self._settle(program, [])
         elif self.background:
             self._pending[self._worker().submit(assembled)] = program
         else:
-            self._settle(program, self._worker().compile(assembled))
+            self._answered(program, self._worker().compile(assembled))
+
+    def _answered(self, program: Program, diagnostics: list[Diagnostic]) -> None:
+        """The worker's verdict; a pass is remembered as proven."""
+        if not diagnostics and self._proven is not None:
+            self._proven.add(program.glsl)
+        self._settle(program, diagnostics)
 
     def _settle(self, program: Program, diagnostics: list[Diagnostic]) -> None:
         if diagnostics:
@@ -233,7 +243,7 @@ class Programs:
             diagnostics = compiler.result(request)
             if diagnostics is not None:
                 del self._pending[request]
-                self._settle(program, diagnostics)
+                self._answered(program, diagnostics)
 
     def wait(self, timeout: float | None = None) -> bool:
         """Wait for every pending compile (each up to `timeout` seconds); True when none
@@ -244,7 +254,7 @@ class Programs:
                 diagnostics = compiler.wait(request, timeout)
                 if diagnostics is not None:
                     del self._pending[request]
-                    self._settle(program, diagnostics)
+                    self._answered(program, diagnostics)
         return not self._pending
 
     def last_good(self, name: str) -> Program | None:

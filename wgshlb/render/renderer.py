@@ -25,6 +25,7 @@ from wgshlb.glsl.bindings import (
     MATERIAL_BINDING,
     MATERIAL_GROUP,
 )
+from wgshlb.glsl.proven import ProvenShaders
 from wgshlb.gpu.device import request_device
 from wgshlb.material import Material
 from wgshlb.render.batches import MaterialArrays
@@ -142,11 +143,12 @@ class Renderer:
     - `compiler`: an object with IsolatedCompiler's submit/result/wait/compile API to use
       instead of starting one (not closed by the renderer).
     - `binding`: "batched" (the default) or "per-material" (see BINDINGS).
+    - `proven`: shaders the worker passed before (glsl/proven.py) skip it.
     """
 
     def __init__(self, device: wgpu.GPUDevice | None = None, isolate: bool = True,
                  background: bool = False, compiler: Compiler | None = None,
-                 binding: str = "batched") -> None:
+                 binding: str = "batched", proven: ProvenShaders | None = None) -> None:
         if binding not in BINDINGS:
             raise ValueError(f"binding must be one of {', '.join(BINDINGS)}, not {binding!r}")
         self.binding = binding
@@ -166,7 +168,7 @@ class Renderer:
         self._pipeline_layouts: dict[int, wgpu.GPUPipelineLayout] = {}
         self._programs = Programs(self.device, self._pipeline_layout, isolate=isolate,
                                   background=background, compiler=compiler,
-                                  batched=self.batched)
+                                  batched=self.batched, proven=proven)
         self._states = self._programs.states
         self._textures = TextureCache(self.device)
         self._materials = MaterialCache(self.device, self._material_layout, self._textures)
