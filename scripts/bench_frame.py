@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
-"""Median frame time for N actors, each with its own material and all sharing one,
-broken into update / encode / submit / GPU+readback; against the same draws issued by
-a bare wgpu loop, by a naive loop as the seed does it (set the pipeline, rewrite and bind
-the material for every actor, every frame), and by pygfx. Run through scripts/run.sh's
+"""Median frame time for N actors, each with its own material and all sharing one, with
+materials batched per shader (the default) and bound one by one, broken into update /
+encode / submit / GPU+readback; against the same draws issued by a bare wgpu loop, by a
+naive loop as the seed does it (set the pipeline, rewrite and bind the material for every
+actor, every frame), and by pygfx. Then level of detail: the 1,000-sphere grid at auto
+against fixed levels, frame time and error against level 7. Run through scripts/run.sh's
 environment: `.venv/bin/python scripts/bench_frame.py`."""
 
 from __future__ import annotations
@@ -16,12 +18,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import wgpu
 
 from wgshlb.glsl.bindings import MATERIAL_GROUP
 from wgshlb.language.library import load_library
 from wgshlb.material import Material
 from wgshlb.render.renderer import (
+    BINDINGS,
     DrawCommand,
     FramePlan,
     FrameStats,
@@ -37,20 +41,23 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 from bench_language import cpu_name  # noqa: E402
 
+sys.path.insert(0, str(ROOT / "tests"))
+from sphere_scene import continuous  # noqa: E402
+
 WARMUP = 3
 
 
-def grid_scene(count: int, shared: bool,
-               visible: int | None = None) -> tuple[Scene, list[RenderActor]]:
-    """`count` spheres (80 triangles) on a square grid that fills the view; the same
-    layout bench_pygfx.py builds. With `visible`, the camera frames only that many and
-    the others lie outside the frustum."""
+def grid_scene(count: int, shared: bool, visible: int | None = None,
+               level: int | None = 1) -> tuple[Scene, list[RenderActor]]:
+    """`count` spheres (80 triangles: level 1) on a square grid that fills the view; the
+    same layout bench_pygfx.py builds. With `visible`, the camera frames only that many
+    and the others lie outside the frustum; `level` None: auto level of detail."""
     side = math.ceil(math.sqrt(count if visible is None else visible))
     distance = 1.5 * side * 2.5 / (2 * math.tan(math.radians(20))) + 2
     scene = Scene(camera=Camera(fov=40.0, position=(0.0, 0.0, distance), near=0.1, far=1000.0),
                   lights=[Light(type="point", position=(-3.0, 3.0, distance))])
     phong = load_library([ROOT / "assets/shaders"]).shaders["Phong"]
-    mesh = builtin_mesh("sphere", 1)
+    mesh = builtin_mesh("sphere", level)
     one = Material(phong)
     actors = []
     for i in range(count):
@@ -61,7 +68,8 @@ def grid_scene(count: int, shared: bool,
         position = ((i % side - (side - 1) / 2) * 2.5, (row - (side - 1) / 2) * 2.5, 0.0)
         if visible is not None and i >= visible:  # off-screen: far to the side
             position = (1000.0 + (i % side) * 2.5, row * 2.5, 0.0)
-        actors.append(RenderActor(f"s{i}", mesh, "sphere:1", material, position))
+        actors.append(RenderActor(f"s{i}", mesh, f"sphere:{level}", material, position,
+                                  lod="sphere" if level is None else None))
     return scene, actors
 
 
@@ -93,6 +101,8 @@ def planned_draws(renderer: Renderer, plan: FramePlan, target: FrameTarget) -> l
     """The draws our renderer makes of `plan`, its buffers written."""
     stats = FrameStats()
     renderer.upload(plan, stats)
+    if renderer.batched:
+        renderer.upload_records(plan, stats)
     return renderer.draw_commands(plan, target, stats)
 
 
@@ -131,53 +141,74 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--no-pygfx", action="store_true", help="skip the pygfx comparison")
+    parser.add_argument("--lod-size", type=int, default=512,
+                        help="the level-of-detail table's image size: its spheres need "
+                             "interior pixels to compare")
     args = parser.parse_args()
 
-    renderer = Renderer(isolate=False)
+    renderers = {binding: Renderer(isolate=False, binding=binding) for binding in BINDINGS}
+    renderer = renderers["batched"]
     print(f"machine: {cpu_name()}, {os.cpu_count()} cores, adapter: "
           f"{renderer.device.adapter.info['device']}; {args.size}x{args.size}, median of "
-          f"{args.frames} frames after {WARMUP} warm-up; 'ours' frames are unchanged ones")
+          f"{args.frames} frames after {WARMUP} warm-up; 'ours' frames are unchanged ones; "
+          f"naive: the seed's loop, with materials bound one by one")
     pygfx: dict | str = "skipped (--no-pygfx)"
     if not args.no_pygfx:
         from bench_pygfx import pygfx_frame_times
         pygfx = pygfx_frame_times(args.counts, args.frames, args.size)
-    header = (f"{'actors':>6} {'materials':>9} | {'ours ms':>8} {'update':>7} {'encode':>7} "
-              f"{'submit':>7} {'gpu+rb':>7} | {'bare ms':>8} {'ours/bare':>9} | "
-              f"{'naive ms':>8} {'naive/ours':>10} | {'pygfx ms':>8} {'pygfx/ours':>10}")
+    header = (f"{'actors':>6} {'materials':>9} {'binding':>12} | {'ours ms':>8} {'update':>7} "
+              f"{'encode':>7} {'submit':>7} {'gpu+rb':>7} {'draws':>6} | {'bare ms':>8} "
+              f"{'ours/bare':>9} | {'naive ms':>8} {'naive/ours':>10} | {'pygfx ms':>8} "
+              f"{'pygfx/ours':>10}")
     print(header)
     print("-" * len(header))
     for count in args.counts:
-        for shared in (False, True):
+        for shared, (binding, renderer) in ((s, b) for s in (False, True)
+                                            for b in renderers.items()):
             scene, actors = grid_scene(count, shared)
             size = args.size
             parts: list = []
 
-            def ours(scene: Scene = scene, actors: list = actors, parts: list = parts) -> None:
-                parts.append(renderer.render(scene, actors, args.size, args.size).times)
+            def ours(scene: Scene = scene, actors: list = actors, parts: list = parts,
+                     renderer: Renderer = renderer) -> None:
+                parts.append(renderer.render(scene, actors, args.size, args.size))
 
             total = median(ours, args.frames)
-            keep = parts[WARMUP:]
+            keep = [frame.times for frame in parts[WARMUP:]]
             update, encode, submit, readback = (
                 statistics.median(getattr(t, name) for t in keep) * 1000
                 for name in ("update", "encode", "submit", "gpu_readback"))
+            draws = parts[-1].stats.draws
             plan = renderer.prepare(scene, actors, size, size)
             target = renderer.offscreen_target(size, size)
-            draws = planned_draws(renderer, plan, target)
-            bare = median(lambda plan=plan, target=target, draws=draws:
-                          bare_frame(renderer, plan, target, draws), args.frames)
-            naive = median(lambda plan=plan, target=target, actors=actors:
-                           naive_frame(renderer, plan, target, actors), args.frames)
+            commands = planned_draws(renderer, plan, target)
+            bare = median(lambda plan=plan, target=target, commands=commands,
+                          renderer=renderer: bare_frame(renderer, plan, target, commands),
+                          args.frames)
+            single = renderers["per-material"]
+            naive = median(lambda actors=actors, single=single, scene=scene, size=size:
+                           naive_frame(single, single.prepare(scene, actors, size, size),
+                                       single.offscreen_target(size, size), actors),
+                           args.frames)
             mode = "shared" if shared else "distinct"
             theirs = pygfx.get(count, {}).get(mode) if isinstance(pygfx, dict) else None
             pygfx_cells = (f"{theirs * 1000:>8.2f} {theirs / total:>10.2f}" if theirs
                            else f"{'-':>8} {'-':>10}")
-            print(f"{count:>6} {mode:>9} | {total * 1000:>8.2f} {update:>7.2f} {encode:>7.2f} "
-                  f"{submit:>7.2f} {readback:>7.2f} | {bare * 1000:>8.2f} {total / bare:>9.2f} | "
-                  f"{naive * 1000:>8.2f} {naive / total:>10.2f} | {pygfx_cells}", flush=True)
+            print(f"{count:>6} {mode:>9} {binding:>12} | {total * 1000:>8.2f} {update:>7.2f} "
+                  f"{encode:>7.2f} {submit:>7.2f} {readback:>7.2f} {draws:>6} | "
+                  f"{bare * 1000:>8.2f} {total / bare:>9.2f} | {naive * 1000:>8.2f} "
+                  f"{naive / total:>10.2f} | {pygfx_cells}", flush=True)
     if isinstance(pygfx, str):
         print(f"pygfx: {pygfx}")
+    renderer = renderers["batched"]
     culling_and_instancing(renderer, args.size, args.frames)
-    bind_group_cost(renderer, args.size, args.frames)
+    bind_group_cost(renderers["per-material"], args.size, args.frames)
+    theirs = None
+    if not args.no_pygfx:  # at the table's own size
+        from bench_pygfx import pygfx_frame_times
+        measured = pygfx_frame_times([1000], args.frames, args.lod_size)
+        theirs = measured.get(1000, {}).get("distinct") if isinstance(measured, dict) else None
+    level_of_detail(renderer, args.lod_size, args.frames, theirs)
 
 
 def culling_and_instancing(renderer: Renderer, size: int, frames: int) -> None:
@@ -220,6 +251,47 @@ def bind_group_cost(renderer: Renderer, size: int, frames: int) -> None:
           f"{switching * 1000:.2f} ms with a bind-group switch per draw, "
           f"{one_group * 1000:.2f} ms with one group bound: "
           f"{(switching - one_group) / len(groups) * 1e6:.1f} us per switch")
+
+
+def fair_error(image: np.ndarray, reference: np.ndarray) -> float:
+    """The largest difference over the pixels both cover, one in from either outline and
+    away from jumps (as tests/test_lod.py and scripts/lod_curve.py compare)."""
+    covered = (image[..., 3] > 0) & (reference[..., 3] > 0)
+    inner = covered.copy()
+    inner[1:] &= covered[:-1]
+    inner[:-1] &= covered[1:]
+    inner[:, 1:] &= covered[:, :-1]
+    inner[:, :-1] &= covered[:, 1:]
+    inner &= continuous(image[..., :3]) & continuous(reference[..., :3])
+    return float(np.abs(image - reference)[inner].max()) if inner.any() else 0.0
+
+
+def level_of_detail(renderer: Renderer, size: int, frames: int,
+                    pygfx_seconds: float | None) -> None:
+    """The 1,000-sphere grid, distinct materials: auto level of detail against fixed
+    levels, each frame's time and its error against level 7 (rendered once: 20 million
+    triangles take lavapipe over a minute)."""
+    print(f"\nlevel of detail, 1,000 spheres, distinct materials ({size}x{size}; error "
+          f"on the pixels compared fairly, as tests/test_lod.py):")
+    header = (f"{'tessellation':>12} | {'frame ms':>9} {'draws':>6} {'max error':>10} "
+              f"{'in steps':>9} | {'pygfx/ours':>10}")
+    print(header)
+    print("-" * len(header))
+    scene, reference_actors = grid_scene(1000, False, level=7)
+    reference = renderer.render(scene, reference_actors, size, size).image
+    for level in (None, 1, 3, 5):
+        scene, actors = grid_scene(1000, False, level=level)
+        last: list = []
+
+        def frame(scene: Scene = scene, actors: list = actors, last: list = last) -> None:
+            last[:] = [renderer.render(scene, actors, size, size)]
+
+        total = median(frame, frames)
+        error = fair_error(last[0].image, reference)
+        ratio = f"{pygfx_seconds / total:>10.2f}" if pygfx_seconds else f"{'-':>10}"
+        name = "auto" if level is None else f"level {level}"
+        print(f"{name:>12} | {total * 1000:>9.2f} {last[0].stats.draws:>6} {error:>10.2e} "
+              f"{error * 255:>9.2f} | {ratio}", flush=True)
 
 
 if __name__ == "__main__":
