@@ -42,7 +42,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from bench_language import cpu_name  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "tests"))
-from sphere_scene import continuous  # noqa: E402
+from sphere_scene import fair  # noqa: E402
 
 WARMUP = 3
 
@@ -254,16 +254,9 @@ def bind_group_cost(renderer: Renderer, size: int, frames: int) -> None:
 
 
 def fair_error(image: np.ndarray, reference: np.ndarray) -> float:
-    """The largest difference over the pixels both cover, one in from either outline and
-    away from jumps (as tests/test_lod.py and scripts/lod_curve.py compare)."""
-    covered = (image[..., 3] > 0) & (reference[..., 3] > 0)
-    inner = covered.copy()
-    inner[1:] &= covered[:-1]
-    inner[:-1] &= covered[1:]
-    inner[:, 1:] &= covered[:, :-1]
-    inner[:, :-1] &= covered[:, 1:]
-    inner &= continuous(image[..., :3]) & continuous(reference[..., :3])
-    return float(np.abs(image - reference)[inner].max()) if inner.any() else 0.0
+    """The largest difference over the pixels compared fairly (tests/sphere_scene.py)."""
+    mask = fair(reference, image)
+    return float(np.abs(image - reference)[mask].max()) if mask.any() else 0.0
 
 
 def level_of_detail(renderer: Renderer, size: int, frames: int,

@@ -39,23 +39,13 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "scripts"))
 from bench_language import cpu_name  # noqa: E402
-from sphere_scene import AMBIENT, LIGHTS, continuous  # noqa: E402
+from sphere_scene import AMBIENT, LIGHTS, fair  # noqa: E402
 
 SHADERS = ("Phong", "OrenNayar", "Toon")
 RADII = (4, 8, 16, 32, 64, 128, 256, 512)  # projected bounding radius, pixels
 THRESHOLD = 1.0  # 8-bit steps
 MARGIN = 1.1  # the view is 2 * MARGIN bounding radii high
 ROTATION = (25.0, 35.0, 0.0)  # sides and caps both in view
-
-
-def interior(covered: np.ndarray) -> np.ndarray:
-    """`covered` less one pixel at its edges."""
-    inner = covered.copy()
-    inner[1:] &= covered[:-1]
-    inner[:-1] &= covered[1:]
-    inner[:, 1:] &= covered[:, :-1]
-    inner[:, :-1] &= covered[:, 1:]
-    return inner
 
 
 def picture(renderer: Renderer, material: Material, kind: str, level: int,
@@ -72,11 +62,8 @@ def picture(renderer: Renderer, material: Material, kind: str, level: int,
 
 def error_steps(image: np.ndarray, reference: np.ndarray) -> float:
     """The largest difference, in 8-bit steps, over the pixels fairly compared."""
-    fair = interior((image[..., 3] > 0) & (reference[..., 3] > 0))
-    # Away from jumps in either picture: an inner contour (a cap's rim, the torus's hole)
-    # moves with the tessellation, as the outline does; deviation() bounds those.
-    fair &= continuous(reference[..., :3]) & continuous(image[..., :3])
-    return float(np.abs(image - reference)[fair][:, :3].max() * 255) if fair.any() else 0.0
+    mask = fair(reference, image)  # contours excluded: deviation() bounds those
+    return float(np.abs(image - reference)[mask][:, :3].max() * 255) if mask.any() else 0.0
 
 
 def measure(renderer: Renderer, materials: list[Material], kind: str,

@@ -40,3 +40,16 @@ def continuous(image: np.ndarray, jump: float = JUMP) -> np.ndarray:
         for dx in range(3):
             near |= jumps[dy : dy + height, dx : dx + width]
     return ~near
+
+
+def fair(reference: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """Where two renders of the same geometry at different tessellations compare fairly:
+    pixels both cover, one pixel in from either outline, away from jumps in either (an
+    inner contour moves with the tessellation, as the outline does)."""
+    covered = (reference[..., 3] > 0) & (image[..., 3] > 0)
+    inner = covered.copy()
+    inner[1:] &= covered[:-1]
+    inner[:-1] &= covered[1:]
+    inner[:, 1:] &= covered[:, :-1]
+    inner[:, :-1] &= covered[:, 1:]
+    return inner & continuous(reference[..., :3]) & continuous(image[..., :3])

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT
-from sphere_scene import AMBIENT, LIGHTS, continuous
+from sphere_scene import AMBIENT, LIGHTS, fair
 
 from wgshlb.diagnostics import DiagnosticError
 from wgshlb.language.library import Library
@@ -27,17 +27,6 @@ SCENE = Scene(camera=Camera(fov=40.0, position=(0.0, 0.0, 10.0)), lights=LIGHTS,
 # Spheres from a few pixels across to most of the frame.
 SPHERES = [((-3.2, 2.2, 0.0), 0.15), ((-2.2, 2.2, 0.0), 0.3), ((-0.6, 2.0, 0.0), 0.6),
            ((1.8, 1.6, 0.0), 1.0), ((-2.0, -1.2, 0.0), 1.4), ((2.4, -1.6, 4.0), 0.9)]
-
-
-def fair(reference: np.ndarray, image: np.ndarray) -> np.ndarray:
-    """Pixels both cover, one in from either outline and away from jumps in either."""
-    covered = (reference[..., 3] > 0) & (image[..., 3] > 0)
-    inner = covered.copy()
-    inner[1:] &= covered[:-1]
-    inner[:-1] &= covered[1:]
-    inner[:, 1:] &= covered[:, :-1]
-    inner[:, :-1] &= covered[:, 1:]
-    return inner & continuous(reference[..., :3]) & continuous(image[..., :3])
 
 
 def actors(material: Material, tessellation: int | None) -> list[RenderActor]:
