@@ -16,6 +16,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -40,9 +41,6 @@ from wgshlb.scene.model import Camera, Light, Scene
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 from bench_language import cpu_name  # noqa: E402
-
-sys.path.insert(0, str(ROOT / "tests"))
-from sphere_scene import fair  # noqa: E402
 
 WARMUP = 3
 
@@ -253,10 +251,17 @@ def bind_group_cost(renderer: Renderer, size: int, frames: int) -> None:
           f"{(switching - one_group) / len(groups) * 1e6:.1f} us per switch")
 
 
-def fair_error(image: np.ndarray, reference: np.ndarray) -> float:
-    """The largest difference over the pixels compared fairly (tests/sphere_scene.py)."""
-    mask = fair(reference, image)
-    return float(np.abs(image - reference)[mask].max()) if mask.any() else 0.0
+def interior_error(image: np.ndarray, reference: np.ndarray) -> float:
+    """The largest difference over the pixels both cover, one in from either outline
+    (tests/sphere_scene.fair also leaves out jumps; on spheres 8 pixels across every
+    highlight's gradient counts as one, which would leave nothing to compare)."""
+    covered = (image[..., 3] > 0) & (reference[..., 3] > 0)
+    inner = covered.copy()
+    inner[1:] &= covered[:-1]
+    inner[:-1] &= covered[1:]
+    inner[:, 1:] &= covered[:, :-1]
+    inner[:, :-1] &= covered[:, 1:]
+    return float(np.abs(image - reference)[inner][:, :3].max()) if inner.any() else 0.0
 
 
 def level_of_detail(renderer: Renderer, size: int, frames: int,
@@ -265,22 +270,25 @@ def level_of_detail(renderer: Renderer, size: int, frames: int,
     levels, each frame's time and its error against level 7 (rendered once: 20 million
     triangles take lavapipe over a minute)."""
     print(f"\nlevel of detail, 1,000 spheres, distinct materials ({size}x{size}; error "
-          f"on the pixels compared fairly, as tests/test_lod.py):")
+          f"one pixel in from the outlines):")
     header = (f"{'tessellation':>12} | {'frame ms':>9} {'draws':>6} {'max error':>10} "
               f"{'in steps':>9} | {'pygfx/ours':>10}")
     print(header)
     print("-" * len(header))
+    clear = (0.0, 0.0, 0.0, 0.0)  # a transparent background tells the spheres' pixels
     scene, reference_actors = grid_scene(1000, False, level=7)
-    reference = renderer.render(scene, reference_actors, size, size).image
+    reference = renderer.render(replace(scene, background=clear), reference_actors, size,
+                                size).image
     for level in (None, 1, 3, 5):
         scene, actors = grid_scene(1000, False, level=level)
+        scene = replace(scene, background=clear)
         last: list = []
 
         def frame(scene: Scene = scene, actors: list = actors, last: list = last) -> None:
             last[:] = [renderer.render(scene, actors, size, size)]
 
         total = median(frame, frames)
-        error = fair_error(last[0].image, reference)
+        error = interior_error(last[0].image, reference)
         ratio = f"{pygfx_seconds / total:>10.2f}" if pygfx_seconds else f"{'-':>10}"
         name = "auto" if level is None else f"level {level}"
         print(f"{name:>12} | {total * 1000:>9.2f} {last[0].stats.draws:>6} {error:>10.2e} "
