@@ -55,6 +55,8 @@ class Slot:
     index: int  # over the whole batch: chunk index * per_chunk + index in the chunk
     version: int = -1  # of the values written there
     program: Program | None = None  # the program it was last drawn with as its own
+    placed: int = -1  # the material's version when its batch was last checked
+    place: tuple[int, int] | None = None  # what `place` answers for it, once known
 
 
 def _release(slots: dict[int, Slot], material_id: int) -> None:
@@ -91,17 +93,23 @@ class MaterialArrays:
         `program` and the material's textures: what the plan groups draws by. CPU only;
         a material moved to another batch frees its old slot."""
         slot = self._slot(material, program)
-        chunk = slot.index // slot.batch.per_chunk
-        number = self._numbers.get((slot.key, chunk))
-        if number is None:
-            number = self._numbers[(slot.key, chunk)] = self._next_number
-            self._next_number += 1
-        return number, slot.index % slot.batch.per_chunk
+        if slot.place is None:
+            chunk = slot.index // slot.batch.per_chunk
+            number = self._numbers.get((slot.key, chunk))
+            if number is None:
+                number = self._numbers[(slot.key, chunk)] = self._next_number
+                self._next_number += 1
+            slot.place = number, slot.index % slot.batch.per_chunk
+        return slot.place
 
     def _slot(self, material: Material, program: Program) -> Slot:
-        key = (program.key, tuple(t.key for t in material.textures.values()))
         slot = self.slots.get(id(material))
+        # Its textures change only with its version: unchanged, the slot still fits.
+        if slot is not None and slot.placed == material.version and slot.key[0] == program.key:
+            return slot
+        key = (program.key, tuple(t.key for t in material.textures.values()))
         if slot is not None and slot.key == key:
+            slot.placed = material.version
             return slot
         batch = self._batches.get(key)
         if batch is None:
@@ -114,7 +122,7 @@ class MaterialArrays:
             slot.batch.free.append(slot.index)
         index = batch.free.pop() if batch.free else batch.used
         batch.used = max(batch.used, index + 1)
-        slot = self.slots[id(material)] = Slot(batch, key, index)
+        slot = self.slots[id(material)] = Slot(batch, key, index, placed=material.version)
         return slot
 
     def get(self, material: Material) -> Slot | None:
