@@ -381,6 +381,22 @@ def test_the_real_window_under_xvfb_writes_a_screenshot(tmp_path: Path) -> None:
     assert len(np.unique(rgb.reshape(-1, 3), axis=0)) > 30  # text and widgets too
 
 
+def test_a_screenshot_needs_no_display_of_the_users(tmp_path: Path) -> None:
+    """Without DISPLAY, --screenshot starts an Xvfb server of its own (and stops it)."""
+    require_adapter()
+    if shutil.which("Xvfb") is None:
+        print("\nskipped: Xvfb not found: install xvfb")
+        pytest.skip("Xvfb not found: install xvfb")
+    scene = write_scene(tmp_path)
+    out = tmp_path / "shot.png"
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+    result = subprocess.run([sys.executable, "-m", "wgshlb", "edit", str(scene),
+                             "--screenshot", str(out)], cwd=ROOT, capture_output=True,
+                            text=True, timeout=240, env=env)
+    assert result.returncode == 0, result.stderr
+    assert np.asarray(PilImage.open(out)).shape == (760, 1280, 4)
+
+
 def test_edit_without_a_display_says_so(tmp_path: Path) -> None:
     scene = write_scene(tmp_path)
     env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}

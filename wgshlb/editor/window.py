@@ -1,10 +1,16 @@
 """The editor's desktop window: a rendercanvas glfw canvas, its event loop, the question
-before closing with unsaved changes, and `--screenshot`."""
+before closing with unsaved changes, and `--screenshot` (on a machine without a display,
+in a private Xvfb server of its own when Xvfb is installed)."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import select
+import shutil
+import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 
 # imgui_bundle first: it points pyGLFW at its own libglfw, which rendercanvas then uses.
@@ -41,9 +47,41 @@ def _canvas_class() -> type:
     return EditorWindow
 
 
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+@contextlib.contextmanager
+def private_display(seconds: float = 10.0) -> Iterator[None]:
+    """An Xvfb server of our own for the time of the block (DISPLAY set to it): a
+    screenshot needs no display of the user's. Xvfb picks a free display number and
+    writes it to the pipe (-displayfd)."""
+    server = shutil.which("Xvfb")
+    if server is None:
+        raise WindowError("cannot open a window: no display (DISPLAY is not set) and no "
+                          "Xvfb to make one (Debian: apt-get install xvfb)")
+    read, write = os.pipe()
+    process = subprocess.Popen(
+        [server, "-displayfd", str(write), "-screen", "0", "1400x900x24", "-nolisten",
+         "tcp"], pass_fds=(write,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write)
+    try:
+        ready, _, _ = select.select([read], [], [], seconds)
+        number = os.read(read, 64).decode().strip() if ready else ""
+        if not number.isdigit():
+            raise WindowError("cannot open a window: Xvfb did not start")
+        os.environ["DISPLAY"] = f":{number}"
+        yield
+    finally:
+        os.close(read)
+        os.environ.pop("DISPLAY", None)
+        process.terminate()
+        process.wait(seconds)
+
+
 def open_window(title: str) -> object:
     """A glfw window; WindowError where there is no display to open one on."""
-    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+    if not has_display():
         raise WindowError("cannot open a window: no display (DISPLAY is not set); on a "
                           "server, run it under xvfb-run")
     canvas_class = _canvas_class()
@@ -62,6 +100,19 @@ def open_window(title: str) -> object:
 def run_editor(session: Session, screenshot: Path | None = None) -> None:
     """Show the editor until it is closed; with `screenshot`, draw the scene and panels
     once settled, write the window's pixels there and close."""
+    if screenshot is not None and not has_display():
+        with private_display():
+            try:
+                _run(session, screenshot)
+            finally:  # glfw lets go of the server before it stops, or Xlib aborts
+                import glfw
+
+                glfw.terminate()
+    else:
+        _run(session, screenshot)
+
+
+def _run(session: Session, screenshot: Path | None) -> None:
     from rendercanvas.glfw import loop
 
     canvas = open_window(f"wgshlb - {session.path}")
