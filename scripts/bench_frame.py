@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Median frame time for N actors, each with its own material and all sharing one, with
-materials batched per shader (the default) and bound one by one, broken into update /
+materials batched per shader (the default) and bound one by one (and textured materials
+among 1, 10 or 1,000 images), broken into update /
 encode / submit / GPU+readback; against the same draws issued by a bare wgpu loop, by a
 naive loop as the seed does it (set the pipeline, rewrite and bind the material for every
 actor, every frame), and by pygfx. Then level of detail: the 1,000-sphere grid at auto
@@ -200,6 +201,7 @@ def main() -> None:
         print(f"pygfx: {pygfx}")
     renderer = renderers["batched"]
     culling_and_instancing(renderer, args.size, args.frames)
+    texture_batches(renderer, args.size, args.frames)
     bind_group_cost(renderers["per-material"], args.size, args.frames)
     theirs = None
     if not args.no_pygfx:  # at the table's own size
@@ -231,6 +233,31 @@ def culling_and_instancing(renderer: Renderer, size: int, frames: int) -> None:
             print(f"{mode:>9} {visible:>8} | {total * 1000:>9.2f} {stats.draws:>6} "
                   f"{stats.actors_culled:>7} {stats.instanced_groups:>9} "
                   f"{stats.bytes_uploaded:>10}", flush=True)
+
+
+def texture_batches(renderer: Renderer, size: int, frames: int) -> None:
+    """1,000 distinct materials of one textured shader: sharing one image, or among 10 or
+    1,000 images. Batches split by their set of textures: a draw per image."""
+    print(f"\ntextures, 1,000 spheres, distinct materials of TexturedPhong ({size}x{size}):")
+    header = f"{'images':>7} | {'frame ms':>9} {'draws':>6} {'textures':>9}"
+    print(header)
+    print("-" * len(header))
+    shader = load_library([ROOT / "assets/shaders"]).shaders["TexturedPhong"]
+    for images in (1, 10, 1000):
+        pictures = [np.full((4, 4, 4), (i % 256, i // 256, 160, 255), np.uint8)
+                    for i in range(images)]
+        scene, actors = grid_scene(1000, False)
+        for index, actor in enumerate(actors):
+            actor.material = Material(shader)
+            actor.material["albedoMap"] = pictures[index % images]
+        last: list = []
+
+        def frame(scene: Scene = scene, actors: list = actors, last: list = last) -> None:
+            last[:] = [renderer.render(scene, actors, size, size).stats]
+
+        total = median(frame, frames)
+        print(f"{images:>7} | {total * 1000:>9.2f} {last[0].draws:>6} "
+              f"{renderer.gpu_object_counts()['textures']:>9}", flush=True)
 
 
 def bind_group_cost(renderer: Renderer, size: int, frames: int) -> None:
