@@ -331,9 +331,11 @@ def test_ctrl_c_during_start_up_and_rendering(delay: float, tmp_path: Path) -> N
     time.sleep(delay)
     process.send_signal(signal.SIGINT)
     stdout, stderr = process.communicate(timeout=120)
-    if "Fatal Python error: init_import_site" in stderr:
+    if "Fatal Python error: init_import_site" in stderr \
+            or "Could not import runpy module" in stderr:
         # On a loaded machine the signal can land while CPython itself still starts
-        # (site.py runs the venv's .pth files), before any code of wgshlb's: not ours.
+        # (site.py runs the venv's .pth files, or `-m` imports runpy), before any code of
+        # wgshlb's: not ours.
         assert "wgshlb" not in stderr, stderr
         return
     assert "Traceback" not in stderr

@@ -20,7 +20,22 @@ def interrupted(error: BaseException) -> bool:
     return False
 
 
+def _unraisable(info: sys.UnraisableHookArgs) -> None:
+    """A Ctrl-C that lands in code Python cannot raise from (a weakref callback, a cffi
+    callback of wgpu's) would be printed as a traceback and lost: deliver it to the main
+    thread again instead, once this hook has returned (from another thread, a moment
+    later: raised in the hook it would be lost again), where it ends the command quietly."""
+    if isinstance(info.exc_value, KeyboardInterrupt):
+        import _thread
+        import threading
+
+        threading.Timer(0.01, _thread.interrupt_main).start()
+    else:
+        sys.__unraisablehook__(info)
+
+
 def main() -> int:
+    sys.unraisablehook = _unraisable
     try:
         from wgshlb.cli import main as cli_main
 

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import tempfile
+import threading
+from collections.abc import Iterator
 
 import wgpu
 from wgpu.backends.wgpu_native._ffi import ffi
@@ -63,5 +67,25 @@ def choose_adapter() -> wgpu.GPUAdapter:
     return (hardware or adapters)[0]
 
 
+@contextlib.contextmanager
+def deferred_interrupts() -> Iterator[None]:
+    """Hold a Ctrl-C until the block is done. wgpu answers requests (a device, a buffer
+    map) through cffi callbacks: a KeyboardInterrupt raised inside one can only be printed
+    by cffi, as a traceback, while the request goes on. Here it is raised afterwards, in
+    the caller's code. Only the main thread receives signals."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
+
+
 def request_device() -> wgpu.GPUDevice:
-    return choose_adapter().request_device_sync()
+    with deferred_interrupts():
+        return choose_adapter().request_device_sync()

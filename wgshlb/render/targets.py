@@ -9,6 +9,7 @@ import numpy as np
 import wgpu
 
 from wgshlb.glsl.pipeline_state import DEPTH_FORMAT
+from wgshlb.gpu.device import deferred_interrupts
 
 OFFSCREEN_FORMAT = "rgba32float"  # exact shader outputs; not multisampleable in WebGPU
 MSAA_FORMAT = "rgba16float"  # the float format that multisamples and resolves
@@ -65,8 +66,9 @@ def read_image(device: wgpu.GPUDevice, texture: wgpu.GPUTexture) -> np.ndarray:
         raise ValueError("cannot read back a texture created without COPY_SRC usage")
     pixel_bytes, dtype = _READABLE[texture.format]
     width, height = texture.width, texture.height
-    data = device.queue.read_texture(
-        {"texture": texture}, {"bytes_per_row": width * pixel_bytes}, (width, height, 1))
+    with deferred_interrupts():  # the map's answer comes through a callback
+        data = device.queue.read_texture(
+            {"texture": texture}, {"bytes_per_row": width * pixel_bytes}, (width, height, 1))
     image = np.frombuffer(data, dtype).reshape(height, width, 4)
     if dtype is np.uint8:
         image = image.astype(np.float32) / 255
