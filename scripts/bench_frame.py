@@ -43,6 +43,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 from bench_language import cpu_name  # noqa: E402
 
+sys.path.insert(0, str(ROOT / "tests"))
+from sphere_scene import interior  # noqa: E402
+
 WARMUP = 3
 
 
@@ -282,12 +285,7 @@ def interior_error(image: np.ndarray, reference: np.ndarray) -> float:
     """The largest difference over the pixels both cover, one in from either outline
     (tests/sphere_scene.fair also leaves out jumps; on spheres 8 pixels across every
     highlight's gradient counts as one, which would leave nothing to compare)."""
-    covered = (image[..., 3] > 0) & (reference[..., 3] > 0)
-    inner = covered.copy()
-    inner[1:] &= covered[:-1]
-    inner[:-1] &= covered[1:]
-    inner[:, 1:] &= covered[:, :-1]
-    inner[:, :-1] &= covered[:, 1:]
+    inner = interior(reference, image)
     return float(np.abs(image - reference)[inner][:, :3].max()) if inner.any() else 0.0
 
 

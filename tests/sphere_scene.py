@@ -42,14 +42,20 @@ def continuous(image: np.ndarray, jump: float = JUMP) -> np.ndarray:
     return ~near
 
 
-def fair(reference: np.ndarray, image: np.ndarray) -> np.ndarray:
-    """Where two renders of the same geometry at different tessellations compare fairly:
-    pixels both cover, one pixel in from either outline, away from jumps in either (an
-    inner contour moves with the tessellation, as the outline does)."""
+def interior(reference: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """The pixels both renders cover (alpha > 0), one pixel in from either outline."""
     covered = (reference[..., 3] > 0) & (image[..., 3] > 0)
     inner = covered.copy()
     inner[1:] &= covered[:-1]
     inner[:-1] &= covered[1:]
     inner[:, 1:] &= covered[:, :-1]
     inner[:, :-1] &= covered[:, 1:]
-    return inner & continuous(reference[..., :3]) & continuous(image[..., :3])
+    return inner
+
+
+def fair(reference: np.ndarray, image: np.ndarray) -> np.ndarray:
+    """Where two renders of the same geometry at different tessellations compare fairly:
+    the interior, away from jumps in either (an inner contour moves with the
+    tessellation, as the outline does)."""
+    return (interior(reference, image) & continuous(reference[..., :3])
+            & continuous(image[..., :3]))

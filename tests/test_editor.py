@@ -361,16 +361,31 @@ def test_a_save_reaches_the_pixels_with_no_input(ui: Driver, tmp_path: Path) -> 
     assert not ui.like_a_window(lambda: ui.editor.frames > frames, seconds=0.6)  # then idle
 
 
+def edit(*args: str, under: tuple[str, ...] = (), env: dict[str, str] | None = None,
+         timeout: float = 240) -> subprocess.CompletedProcess[str]:
+    """`wgshlb edit ARGS` in a new process (`under` a wrapper such as xvfb-run)."""
+    return subprocess.run([*under, sys.executable, "-m", "wgshlb", "edit", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def no_display(home: Path) -> dict[str, str]:
+    """An environment with no DISPLAY."""
+    return {"PATH": "/usr/bin:/bin", "HOME": str(home)}
+
+
+def require_tool(name: str) -> None:
+    """Skip, saying why, where the X server tool `name` is not installed."""
+    if shutil.which(name) is None:
+        print(f"\nskipped: {name} not found: install xvfb")
+        pytest.skip(f"{name} not found: install xvfb")
+
+
 def test_the_real_window_under_xvfb_writes_a_screenshot(tmp_path: Path) -> None:
     require_adapter()
-    if shutil.which("xvfb-run") is None:
-        print("\nskipped: xvfb-run not found: install xvfb")
-        pytest.skip("xvfb-run not found: install xvfb")
-    scene = write_scene(tmp_path)
+    require_tool("xvfb-run")
     out = tmp_path / "editor.png"
-    result = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1400x900x24", sys.executable,
-                             "-m", "wgshlb", "edit", str(scene), "--screenshot", str(out)],
-                            cwd=ROOT, capture_output=True, text=True, timeout=240)
+    result = edit(str(write_scene(tmp_path)), "--screenshot", str(out),
+                  under=("xvfb-run", "-a", "-s", "-screen 0 1400x900x24"))
     assert result.returncode == 0, result.stderr
     image = np.asarray(PilImage.open(out))
     assert image.shape == (760, 1280, 4)
@@ -384,23 +399,15 @@ def test_the_real_window_under_xvfb_writes_a_screenshot(tmp_path: Path) -> None:
 def test_a_screenshot_needs_no_display_of_the_users(tmp_path: Path) -> None:
     """Without DISPLAY, --screenshot starts an Xvfb server of its own (and stops it)."""
     require_adapter()
-    if shutil.which("Xvfb") is None:
-        print("\nskipped: Xvfb not found: install xvfb")
-        pytest.skip("Xvfb not found: install xvfb")
-    scene = write_scene(tmp_path)
+    require_tool("Xvfb")
     out = tmp_path / "shot.png"
-    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
-    result = subprocess.run([sys.executable, "-m", "wgshlb", "edit", str(scene),
-                             "--screenshot", str(out)], cwd=ROOT, capture_output=True,
-                            text=True, timeout=240, env=env)
+    result = edit(str(write_scene(tmp_path)), "--screenshot", str(out),
+                  env=no_display(tmp_path))
     assert result.returncode == 0, result.stderr
     assert np.asarray(PilImage.open(out)).shape == (760, 1280, 4)
 
 
 def test_edit_without_a_display_says_so(tmp_path: Path) -> None:
-    scene = write_scene(tmp_path)
-    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
-    result = subprocess.run([sys.executable, "-m", "wgshlb", "edit", str(scene)], cwd=ROOT,
-                            capture_output=True, text=True, timeout=120, env=env)
+    result = edit(str(write_scene(tmp_path)), env=no_display(tmp_path), timeout=120)
     assert result.returncode == 1 and "Traceback" not in result.stderr
     assert "cannot open a window: no display" in result.stderr

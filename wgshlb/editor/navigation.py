@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from wgshlb.render import frame_data
 from wgshlb.render.frame_data import look_at, model_matrices
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.model import Camera
@@ -68,10 +69,8 @@ def orbit(camera: Camera, dx: float, dy: float, degrees_per_pixel: float = 0.4) 
 
 def pixel_size(camera: Camera, viewport_height: int) -> float:
     """World size of one pixel at the target's depth."""
-    if camera.projection == "parallel":
-        return camera.height / viewport_height
-    distance = float(np.linalg.norm(_vec(camera.target) - _vec(camera.position)))
-    return 2 * distance * math.tan(math.radians(camera.fov) / 2) / viewport_height
+    distance = np.linalg.norm(_vec(camera.target) - _vec(camera.position))
+    return float(frame_data.pixel_size(camera, distance, viewport_height))
 
 
 def pan(camera: Camera, dx: float, dy: float, viewport_height: int) -> Camera:

@@ -20,13 +20,11 @@ from dataclasses import dataclass, field
 
 import wgpu
 
-from wgshlb.glsl.bindings import MATERIAL_BINDING
 from wgshlb.material import Material
 from wgshlb.render.programs import Program
+from wgshlb.render.resources import UNIFORM_USAGE
 from wgshlb.render.stats import FrameStats
-from wgshlb.render.textures import TextureCache, texture_entries
-
-_UNIFORM = wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST
+from wgshlb.render.textures import TextureCache
 
 BatchKey = tuple[str, tuple]  # (program key, the texture keys)
 
@@ -139,13 +137,10 @@ class MaterialArrays:
         chunk = batch.chunks[number]
         if chunk.bind_group is None:
             chunk.buffer = self.device.create_buffer(size=batch.stride * batch.per_chunk,
-                                                     usage=_UNIFORM)
+                                                     usage=UNIFORM_USAGE)
             textures = list(material.textures.values())
-            views = [self._textures.binding(t, stats) for t in textures]
-            chunk.bind_group = self.device.create_bind_group(
-                layout=self._layout(len(textures)), entries=[
-                    {"binding": MATERIAL_BINDING, "resource": {"buffer": chunk.buffer}},
-                    *texture_entries(views)])
+            chunk.bind_group = self._textures.material_group(
+                self._layout(len(textures)), chunk.buffer, textures, stats)
         return chunk.bind_group
 
     def upload(self, material: Material, stats: FrameStats) -> None:

@@ -71,6 +71,15 @@ def projection_matrix(camera: Camera, aspect: float) -> np.ndarray:
     return matrix
 
 
+def pixel_size(camera: Camera, depths: np.ndarray, height_px: int) -> np.ndarray:
+    """The world size of one pixel of a `height_px` high view at each view depth: the
+    vertical extent that projection_matrix maps onto the view, over its pixels."""
+    depths = np.asarray(depths, dtype=np.float64)
+    if camera.projection == "parallel":
+        return np.full_like(depths, camera.height / height_px)
+    return 2 * depths * math.tan(math.radians(camera.fov) / 2) / height_px
+
+
 def model_matrices(positions: np.ndarray, rotations: np.ndarray,
                    scales: np.ndarray) -> np.ndarray:
     """(N, 4, 4) model matrices: scale, then rotate about X, Y, Z (degrees), then move."""

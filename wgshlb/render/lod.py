@@ -10,12 +10,12 @@ that radius; beyond the largest, the reference level itself.
 from __future__ import annotations
 
 import json
-import math
 from functools import cache, lru_cache
 from pathlib import Path
 
 import numpy as np
 
+from wgshlb.render.frame_data import pixel_size
 from wgshlb.scene.meshes import MeshData, builtin_mesh
 from wgshlb.scene.model import Camera
 
@@ -51,11 +51,7 @@ def projected_radii(camera: Camera, radii: np.ndarray, depths: np.ndarray,
     """Bounding radii in pixels on a `height_px` view: `depths` are the centers' distances
     along the view axis. Perspective takes the sphere's nearest point (an actor the near
     plane cuts counts as huge)."""
-    if camera.projection == "parallel":
-        return radii * height_px / camera.height
-    pixels_per_unit = height_px / (2 * math.tan(math.radians(camera.fov) / 2))
-    nearest = np.maximum(depths - radii, 1e-9)
-    return radii * pixels_per_unit / nearest
+    return radii / pixel_size(camera, np.maximum(depths - radii, 1e-9), height_px)
 
 
 @lru_cache(maxsize=128)

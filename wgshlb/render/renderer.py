@@ -22,7 +22,6 @@ from wgshlb.glsl.bindings import (
     CAMERA_BINDING,
     FRAME_GROUP,
     LIGHTS_BINDING,
-    MATERIAL_BINDING,
     MATERIAL_GROUP,
 )
 from wgshlb.glsl.proven import ProvenShaders
@@ -40,7 +39,13 @@ from wgshlb.render.programs import (
     Programs,
     ShaderState,
 )
-from wgshlb.render.resources import GpuMaterial, GpuMesh, MaterialCache, MeshCache
+from wgshlb.render.resources import (
+    UNIFORM_USAGE,
+    GpuMaterial,
+    GpuMesh,
+    MaterialCache,
+    MeshCache,
+)
 from wgshlb.render.stats import FrameStats, FrameTimes
 from wgshlb.render.targets import (
     MSAA_FORMAT,
@@ -60,7 +65,6 @@ __all__ = [
     "encode_draws",
 ]
 
-_UNIFORM = wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST
 # How a draw shows its material: with its own shader, with the last good version of it,
 # or with the fallback.
 OWN, STALE, FALLBACK = 0, 1, 2
@@ -175,8 +179,10 @@ class Renderer:
         self._arrays = MaterialArrays(self.device, self._material_layout, self._textures)
         self._meshes = MeshCache(self.device)
         self._targets = TargetPool(self.device)
-        self._camera_buffer = self.device.create_buffer(size=CAMERA_DTYPE.itemsize, usage=_UNIFORM)
-        self._lights_buffer = self.device.create_buffer(size=LIGHTS_DTYPE.itemsize, usage=_UNIFORM)
+        self._camera_buffer = self.device.create_buffer(size=CAMERA_DTYPE.itemsize,
+                                                        usage=UNIFORM_USAGE)
+        self._lights_buffer = self.device.create_buffer(size=LIGHTS_DTYPE.itemsize,
+                                                        usage=UNIFORM_USAGE)
         self._frame_group = self.device.create_bind_group(layout=frame_layout, entries=[
             {"binding": CAMERA_BINDING, "resource": {"buffer": self._camera_buffer}},
             {"binding": LIGHTS_BINDING, "resource": {"buffer": self._lights_buffer}},
@@ -316,10 +322,9 @@ class Renderer:
         """A material group for fallback draws: the pipeline layout needs one bound,
         though the fallback shader reads none."""
         if self._fallback_group is None:
-            buffer = self.device.create_buffer(size=16, usage=_UNIFORM)
-            self._fallback_group = self.device.create_bind_group(
-                layout=self._material_layout(0),
-                entries=[{"binding": MATERIAL_BINDING, "resource": {"buffer": buffer}}])
+            buffer = self.device.create_buffer(size=16, usage=UNIFORM_USAGE)
+            self._fallback_group = self._textures.material_group(
+                self._material_layout(0), buffer, (), FrameStats())
         return self._fallback_group
 
     def _actor_storage(self, size: int) -> tuple[wgpu.GPUBuffer, wgpu.GPUBindGroup]:

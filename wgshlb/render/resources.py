@@ -15,15 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 import wgpu
 
-from wgshlb.glsl.bindings import MATERIAL_BINDING
 from wgshlb.material import Material
 from wgshlb.render.programs import Program
 from wgshlb.render.stats import FrameStats
-from wgshlb.render.textures import TextureCache, texture_entries
+from wgshlb.render.textures import TextureCache
 from wgshlb.scene.meshes import MeshData
 from wgshlb.texture.texture import Texture
 
-_UNIFORM = wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST
+UNIFORM_USAGE = wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST  # every uniform buffer
 
 
 @dataclass(eq=False)
@@ -76,11 +75,9 @@ class MaterialCache:
         textures = tuple(material.textures.values())
         if gpu is None or gpu.size != size or (upload and gpu.textures != textures):
             buffer = (gpu.buffer if gpu is not None and gpu.size == size
-                      else self.device.create_buffer(size=size, usage=_UNIFORM))
-            views = [self._textures.binding(t, stats) for t in textures]
-            group = self.device.create_bind_group(layout=self._layout(len(textures)), entries=[
-                {"binding": MATERIAL_BINDING, "resource": {"buffer": buffer}},
-                *texture_entries(views)])
+                      else self.device.create_buffer(size=size, usage=UNIFORM_USAGE))
+            group = self._textures.material_group(self._layout(len(textures)), buffer,
+                                                  textures, stats)
             if gpu is None:
                 gpu = self.entries[id(material)] = GpuMaterial(buffer, group, size, textures)
                 weakref.finalize(material, self.entries.pop, id(material), None).atexit = False

@@ -10,6 +10,7 @@ its Image object does (a finalizer drops it, as meshes are dropped).
 from __future__ import annotations
 
 import weakref
+from collections.abc import Sequence
 
 import numpy as np
 import wgpu
@@ -37,15 +38,6 @@ def material_layout_entries(textures: int) -> list[dict]:
     return entries
 
 
-def texture_entries(views: list[tuple[wgpu.GPUTextureView, wgpu.GPUSampler]]) -> list[dict]:
-    """The bind group entries of a material's textures, in declaration order."""
-    entries = []
-    for index, (view, sampler) in enumerate(views):
-        entries.append({"binding": texture_binding(index), "resource": view})
-        entries.append({"binding": sampler_binding(index), "resource": sampler})
-    return entries
-
-
 def _drop_image(views: dict[tuple[int, bool, bool], wgpu.GPUTextureView], watched: set[int],
                 image_id: int) -> None:
     """An Image died: its GPU textures go. The finalizer holds the cache's containers, not
@@ -64,10 +56,17 @@ class TextureCache:
         self._watched: set[int] = set()  # ids of the Images with a finalizer
         self._samplers: dict[Sampling, wgpu.GPUSampler] = {}
 
-    def binding(self, texture: Texture, stats: FrameStats,
-                ) -> tuple[wgpu.GPUTextureView, wgpu.GPUSampler]:
-        return self.view(texture.image, texture.srgb, texture.sampling.mipmaps, stats), \
-            self.sampler(texture.sampling)
+    def material_group(self, layout: wgpu.GPUBindGroupLayout, buffer: wgpu.GPUBuffer,
+                       textures: Sequence[Texture], stats: FrameStats) -> wgpu.GPUBindGroup:
+        """A material group: the block's buffer, then each texture's view and sampler in
+        declaration order (the layout of material_layout_entries(len(textures)))."""
+        entries: list[dict] = [{"binding": MATERIAL_BINDING, "resource": {"buffer": buffer}}]
+        for index, texture in enumerate(textures):
+            view = self.view(texture.image, texture.srgb, texture.sampling.mipmaps, stats)
+            entries.append({"binding": texture_binding(index), "resource": view})
+            entries.append({"binding": sampler_binding(index),
+                            "resource": self.sampler(texture.sampling)})
+        return self.device.create_bind_group(layout=layout, entries=entries)
 
     def view(self, image: Image, srgb: bool, mipmaps: bool, stats: FrameStats,
              ) -> wgpu.GPUTextureView:
