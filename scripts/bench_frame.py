@@ -203,6 +203,7 @@ def main() -> None:
     if isinstance(pygfx, str):
         print(f"pygfx: {pygfx}")
     renderer = renderers["batched"]
+    cpu_cost(renderer, args.frames)
     culling_and_instancing(renderer, args.size, args.frames)
     texture_batches(renderer, args.size, args.frames)
     bind_group_cost(renderers["per-material"], args.size, args.frames)
@@ -236,6 +237,51 @@ def culling_and_instancing(renderer: Renderer, size: int, frames: int) -> None:
             print(f"{mode:>9} {visible:>8} | {total * 1000:>9.2f} {stats.draws:>6} "
                   f"{stats.actors_culled:>7} {stats.instanced_groups:>9} "
                   f"{stats.bytes_uploaded:>10}", flush=True)
+
+
+def frame_changes(scene: Scene, actors: list[RenderActor]) -> dict[str, Callable[[], object]]:
+    """What changes between two frames of cpu_cost, each call a new value."""
+    step = iter(range(1, 10**6))
+    moved, edited = actors[len(actors) // 2], actors[len(actors) // 3].material
+
+    def every_actor() -> None:
+        offset = next(step) * 1e-2
+        for actor in actors:
+            actor.position = (actor.position[0], actor.position[1], offset)
+
+    return {
+        "nothing": lambda: None,
+        "one actor moved": lambda: setattr(moved, "position", (next(step) * 1e-4, 0.0, 0.0)),
+        "one material edited": lambda: edited.set("Shine", float(next(step) % 100)),
+        "camera moved": lambda: setattr(scene.camera, "position", (
+            next(step) * 1e-3, 0.0, scene.camera.position[2])),
+        "every actor moved": every_actor,
+    }
+
+
+def cpu_cost(renderer: Renderer, frames: int) -> None:
+    """The CPU side of a frame (update + encode) at 100 and 10,000 actors of distinct
+    materials, batched, by what changed since the frame before: the planner keeps the
+    actors as arrays and reads again only what moved (render/actor_table.py)."""
+    print("\nframe CPU cost, distinct materials, batched (update + encode, 64x64, median):")
+    header = (f"{'actors':>6} {'change':>22} | {'update ms':>9} {'encode ms':>9} "
+              f"{'sum ms':>7} {'uploaded B':>10}")
+    print(header)
+    print("-" * len(header))
+    for count in (100, 10000):
+        scene, actors = grid_scene(count, False)
+        changes = frame_changes(scene, actors)
+        for name, change in changes.items():
+            kept: list = []
+            for _ in range(WARMUP + frames):
+                change()
+                kept.append(renderer.render(scene, actors, 64, 64))
+            kept = kept[WARMUP:]
+            update, encode = (statistics.median(getattr(f.times, part) for f in kept) * 1000
+                              for part in ("update", "encode"))
+            uploaded = int(statistics.median(f.stats.bytes_uploaded for f in kept))
+            print(f"{count:>6} {name:>22} | {update:>9.2f} {encode:>9.2f} "
+                  f"{update + encode:>7.2f} {uploaded:>10}", flush=True)
 
 
 def texture_batches(renderer: Renderer, size: int, frames: int) -> None:

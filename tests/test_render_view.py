@@ -23,7 +23,7 @@ from wgshlb.language.model import Shader
 from wgshlb.material import Material
 from wgshlb.render.frame_data import ACTOR_DTYPE
 from wgshlb.render.output import to_8bit
-from wgshlb.render.plan import plan_frame
+from wgshlb.render.plan import FramePlanner
 from wgshlb.render.programs import FALLBACK_COLOR
 from wgshlb.render.renderer import FrameStats, FrameTarget, Renderer
 from wgshlb.scene.build import RenderActor, build_scene
@@ -152,8 +152,8 @@ def test_the_plan_needs_no_gpu(demo: tuple[Scene, list[RenderActor]]) -> None:
         [sys.executable, "-c", "import sys, wgshlb.render.plan; "
          "sys.exit('wgpu' in sys.modules)"], cwd=ROOT, capture_output=True, timeout=120)
     assert checked.returncode == 0, checked.stderr  # a GL backend can reuse it
-    plan = plan_frame(scene, actors, 96, 40,
-                      lambda material: ((material.shader.name, id(material)), 0))
+    plan = FramePlanner(lambda material: ((material.shader.name, id(material)), 0)).plan(
+        scene, actors, 96, 40)
     runs = [(run.material, run.mesh_key, run.instance_count) for run in plan.runs]
     # Each drawn actor is in exactly one run, the runs grouped by the key given.
     assert sum(count for _, _, count in runs) == plan.stats.actors_drawn == len(actors)

@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wgshlb.changes import ChangeCounter
 from wgshlb.language.expressions import Value, evaluate
 from wgshlb.language.model import Bound, Property, Reference, Shader
 from wgshlb.language.types import PropertyType, TextureType
@@ -110,17 +111,27 @@ class MaterialState:
     __hash__ = None  # type: ignore[assignment]  # equal states need not be one object
 
 
+# Every change to any Material: its `stamp` is the count at its last change.
+CHANGES = ChangeCounter()
+
+
 class Material:
     """Values of a shader's properties; `version` grows with every change, so a renderer
-    uploads the buffer only when it differs from what the GPU has."""
+    uploads the buffer only when it differs from what the GPU has, and `stamp` says when
+    (wgshlb.changes), so a frame that changed no material asks none of them."""
 
     def __init__(self, shader: Shader) -> None:
         """Raises MaterialValueError when a default image of `shader` cannot be used."""
         self.version = 0
+        self.stamp = CHANGES.stamp()
         self._parked: dict[ParkKey, np.ndarray | Texture] = {}
         self._textures = self._default_textures(shader)
         self._use(shader)
         fill_defaults(self.buffer, self.layout)
+
+    def _changed(self) -> None:
+        self.version += 1
+        self.stamp = CHANGES.stamp()
 
     @staticmethod
     def _default_textures(shader: Shader) -> dict[str, Texture]:
@@ -236,7 +247,7 @@ class Material:
         """Write one value; returns the dependents clamped into their moved ranges."""
         if name in self._textures:
             self._textures[name] = self._texture(name, value)
-            self.version += 1
+            self._changed()
             return {}
         prop = self._property(name)
         array = self._coerce(prop, value)
@@ -248,7 +259,7 @@ class Material:
         except MaterialValueError:
             self.buffer[...] = before
             raise
-        self.version += 1
+        self._changed()
         return clamped
 
     def _clamp_dependents(self, written: str) -> dict[str, np.ndarray]:
@@ -290,7 +301,7 @@ class Material:
             raise MaterialValuesError(errors)
         self.buffer[...] = buffer
         self._textures.update(textures)
-        self.version += 1
+        self._changed()
 
     def _range_problem(self, prop: Property, buffer: np.ndarray,
                        written: Mapping[str, np.ndarray]) -> MaterialValueError | None:
@@ -368,7 +379,7 @@ class Material:
             if name not in unfit:
                 del parked[(name, shader.property(name).type)]
         self._parked = parked
-        self.version += 1
+        self._changed()
         order = {p.name: i for i, p in enumerate(shader.declarations())}
         kept = [n for n in carried if n not in dropped] + kept_textures
         restored = [n for n in restored if n not in unfit] + restored_textures
@@ -406,7 +417,7 @@ class Material:
         self._parked.update({(name, texture_type): texture
                              for name, texture_type, texture in state.parked_textures})
         self._textures = dict(state.textures)
-        self.version += 1
+        self._changed()
 
     def _settle_switch(self, carried: set[str]) -> list[str] | None:
         """Bounds first: a carried value outside its range takes the default, a default

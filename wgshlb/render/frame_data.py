@@ -144,17 +144,22 @@ def normal_matrices(linear: np.ndarray) -> np.ndarray:
 
 
 def actor_records(view: np.ndarray, models: np.ndarray,
-                  material_indices: np.ndarray | None = None) -> np.ndarray:
+                  material_indices: np.ndarray | None = None,
+                  model_normals: np.ndarray | None = None) -> np.ndarray:
     """Model-view and normal matrices (inverse transpose, Ds), column-major float32, and
-    each actor's material record index (batched materials; 0 otherwise)."""
+    each actor's material record index (batched materials; 0 otherwise). `view` is rigid
+    (look_at), so the normal matrix of view @ model is the view's rotation times the
+    model's (`model_normals`, computed here when not given)."""
     model_view = view @ models
     records = np.zeros(len(models), ACTOR_DTYPE)
     if material_indices is not None:
         records["materialIndex"] = material_indices
+    if model_normals is None:
+        model_normals = normal_matrices(models[:, :3, :3])
     # numpy is row-major and GLSL column-major: store the transposes.
     records["modelViewMatrix"] = np.transpose(model_view, (0, 2, 1))
     normal = np.zeros_like(model_view)
-    normal[:, :3, :3] = normal_matrices(model_view[:, :3, :3])
+    normal[:, :3, :3] = view[:3, :3] @ model_normals
     normal[:, 3, 3] = 1.0
     records["normalMatrix"] = np.transpose(normal, (0, 2, 1))
     return records

@@ -17,10 +17,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from wgshlb.material import Material
+from wgshlb.material import CHANGES, Material
+from wgshlb.render.actor_table import ActorTable
 from wgshlb.render.frame_data import (
     actor_records,
     camera_record,
@@ -28,14 +30,13 @@ from wgshlb.render.frame_data import (
     lights_record,
     lights_sent,
     look_at,
-    model_matrices,
     projection_matrix,
 )
 from wgshlb.render.lod import levels_for, lod_mesh, projected_radii
 from wgshlb.render.stats import FrameStats
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import MeshData
-from wgshlb.scene.model import Camera, Scene
+from wgshlb.scene.model import Scene
 
 # Where the backend draws a material from: ((the key of its pipeline, the number of its
 # group of materials), the index of its record in that group). Actors of one group and
@@ -43,6 +44,9 @@ from wgshlb.scene.model import Camera, Scene
 # contiguous stretch. One material a group (index 0) draws each material on its own.
 GroupKey = tuple[str, int]
 MaterialGroup = Callable[[Material], tuple[GroupKey, int]]
+# The backend's count of the changes that may change its answer for an unchanged
+# material (a compile finished, a program failed); the plan asks again when it moves.
+Generation = Callable[[], int]
 
 
 @dataclass(slots=True)  # made once per draw every frame: slots make that cheap
@@ -64,7 +68,7 @@ class FramePlan:
     height: int
     background: tuple[float, float, float, float]
     runs: list[Run]
-    materials: list[Material]  # each material drawn, once
+    materials: list[Material]  # each material drawn, once (the same list while it is)
     camera_bytes: bytes  # std140 camera block
     lights_bytes: bytes  # std140 lights block
     actor_bytes: bytes  # one ACTOR_DTYPE record a drawn actor, in run order; may be empty
@@ -72,103 +76,150 @@ class FramePlan:
     seconds: float = 0.0  # time spent planning
 
 
-def plan_frame(scene: Scene, actors: list[RenderActor], width: int, height: int,
-               material_group: MaterialGroup) -> FramePlan:
-    """Cull, sort and group the actors and compute the frame's blocks. `material_group`
-    is asked once per distinct material in view."""
-    start = time.perf_counter()
-    stats = FrameStats()
-    camera = scene.camera
-    view = look_at(*(np.asarray(v, dtype=np.float64)
-                     for v in (camera.position, camera.target, camera.up)))
-    projection = projection_matrix(camera, width / height)
-    shown = [a for a in actors if a.visible]
-    stats.actors_hidden = len(actors) - len(shown)
-    drawn, models, depths, radii = _cull(shown, view, projection, stats)
-    meshes = _level_of_detail(drawn, camera, depths, radii, height)
-    groups: dict[int, tuple[GroupKey, int]] = {}  # id(material) -> its group and index
-    materials: list[Material] = []
-    sort_keys = []
-    for actor, (_, mesh_key) in zip(drawn, meshes, strict=True):
-        material = actor.material
-        group = groups.get(id(material))
-        if group is None:
-            group = groups[id(material)] = material_group(material)
-            materials.append(material)
-        sort_keys.append((group[0], mesh_key))
-    order = sorted(range(len(drawn)), key=sort_keys.__getitem__)
-    drawn = [drawn[i] for i in order]
-    meshes = [meshes[i] for i in order]
-    models = models[order] if len(order) else models
-    indices = [groups[id(a.material)][1] for a in drawn]
-    stats.lights_sent = len(lights_sent(scene))
-    plan = FramePlan(width, height, scene.background,
-                     _runs(drawn, meshes, [sort_keys[i] for i in order], stats), materials,
-                     camera_record(camera, view, projection).tobytes(),
-                     lights_record(scene, view).tobytes(),
-                     actor_records(view, models, np.array(indices, np.uint32)).tobytes(),
-                     stats)
-    plan.seconds = time.perf_counter() - start
-    return plan
+class _Answers:
+    """The backend's answers for a table's materials, as arrays: each one's group (an
+    index into `keys`) and record index, asked again only when the material changed
+    or the backend's generation moved."""
+
+    def __init__(self, table: ActorTable, generation: int) -> None:
+        count = len(table.materials)
+        self.known = np.zeros(count, bool)
+        self.groups = np.zeros(count, np.intp)
+        self.records = np.zeros(count, np.uint32)
+        self.keys: list[GroupKey] = []
+        self._key_ids: dict[GroupKey, int] = {}
+        self.stamp = CHANGES.count
+        self.generation = generation
+        self.drawn: np.ndarray = np.zeros(0, np.intp)  # the materials of the last plan
+        self.drawn_list: list[Material] = []
+
+    def forget_changed(self, table: ActorTable, generation: int) -> None:
+        if generation != self.generation:
+            self.known[:] = False
+        elif CHANGES.count != self.stamp:
+            stamps = np.fromiter((m.stamp for m in table.materials), np.int64,
+                                 len(table.materials))
+            self.known[stamps > self.stamp] = False
+        self.stamp, self.generation = CHANGES.count, generation
+
+    def ask(self, table: ActorTable, distinct: np.ndarray, material_group: MaterialGroup) -> None:
+        for index in distinct[~self.known[distinct]].tolist():
+            key, record = material_group(table.materials[index])
+            group = self._key_ids.get(key)
+            if group is None:
+                group = self._key_ids[key] = len(self.keys)
+                self.keys.append(key)
+                self.__dict__.pop("ranks", None)
+            self.groups[index], self.records[index] = group, record
+            self.known[index] = True
+
+    @cached_property
+    def ranks(self) -> np.ndarray:
+        """Each group's place in the sorted order of the group keys."""
+        return _ranks(self.keys)
 
 
-def _cull(actors: list[RenderActor], view: np.ndarray, projection: np.ndarray,
-          stats: FrameStats) -> tuple[list[RenderActor], np.ndarray, np.ndarray, np.ndarray]:
-    """The actors whose bounding sphere touches the frustum, with their model matrices
-    (float64, all actors at once), their centers' depths along the view and their
-    bounding radii."""
-    if not actors:
-        return [], np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0)
-    models = model_matrices(
-        np.array([a.position for a in actors], dtype=np.float64),
-        np.array([a.rotation for a in actors], dtype=np.float64),
-        np.array([a.scale for a in actors], dtype=np.float64))
-    centers = np.array([a.mesh.center for a in actors], dtype=np.float64)
-    radii = np.array([a.mesh.radius for a in actors]) * np.abs(
-        np.array([a.scale for a in actors])).max(axis=1)
-    world = np.einsum("nij,nj->ni", models[:, :3, :3], centers) + models[:, :3, 3]
-    eye = world @ view[:3, :3].T + view[:3, 3]
-    planes = frustum_planes(projection)
-    distances = eye @ planes[:, :3].T + planes[:, 3]
-    inside = (distances >= -radii[:, None]).all(axis=1)
-    stats.actors_culled = int((~inside).sum())
-    return ([a for a, keep in zip(actors, inside, strict=True) if keep], models[inside],
-            -eye[inside, 2], radii[inside])
+class FramePlanner:
+    """Plans the frames of one backend, keeping the actors and the backend's answers
+    for their materials as arrays between frames (render/actor_table.py)."""
+
+    def __init__(self, material_group: MaterialGroup,
+                 generation: Generation = lambda: 0) -> None:
+        self._material_group = material_group
+        self._generation = generation
+        self._table: ActorTable | None = None
+        self._answers: _Answers | None = None
+
+    def _current(self, actors: list[RenderActor]) -> tuple[ActorTable, _Answers]:
+        table, answers = self._table, self._answers
+        if table is None or answers is None or not table.same_actors(actors) \
+                or not table.refresh():
+            table = self._table = ActorTable(actors)
+            answers = self._answers = _Answers(table, self._generation())
+        else:
+            answers.forget_changed(table, self._generation())
+        return table, answers
+
+    def plan(self, scene: Scene, actors: list[RenderActor], width: int,
+             height: int) -> FramePlan:
+        """Cull, sort and group the actors and compute the frame's blocks. The backend's
+        `material_group` is asked once for each material in view that is new or changed."""
+        start = time.perf_counter()
+        stats = FrameStats()
+        table, answers = self._current(actors)
+        camera = scene.camera
+        view = look_at(*(np.asarray(v, dtype=np.float64)
+                         for v in (camera.position, camera.target, camera.up)))
+        projection = projection_matrix(camera, width / height)
+        eye = table.centers @ view[:3, :3].T + view[:3, 3]
+        planes = frustum_planes(projection)
+        inside = ((eye @ planes[:, :3].T + planes[:, 3]) >= -table.radii[:, None]).all(axis=1)
+        shown = int(table.visible.sum())
+        drawn = np.flatnonzero(table.visible & inside)
+        stats.actors_hidden = len(table.actors) - shown
+        stats.actors_culled = shown - len(drawn)
+        mesh_ids = self._level_of_detail(table, scene, drawn, -eye[drawn, 2], height)
+        material_ids = table.material_ids[drawn]
+        distinct = np.flatnonzero(np.bincount(material_ids, minlength=len(table.materials)))
+        answers.ask(table, distinct, self._material_group)
+        if not np.array_equal(distinct, answers.drawn):
+            answers.drawn = distinct
+            answers.drawn_list = [table.materials[i] for i in distinct.tolist()]
+        mesh_ranks = _ranks([key for _, key in table.meshes])
+        group_ranks = answers.ranks[answers.groups[material_ids]]
+        order = np.lexsort((mesh_ranks[mesh_ids], group_ranks))
+        sorted_rows, mesh_ids, material_ids = drawn[order], mesh_ids[order], material_ids[order]
+        stats.lights_sent = len(lights_sent(scene))
+        records = actor_records(view, table.models[sorted_rows], answers.records[material_ids],
+                                table.model_normals[sorted_rows])
+        plan = FramePlan(width, height, scene.background,
+                         _runs(table, group_ranks[order], mesh_ids, material_ids, stats),
+                         answers.drawn_list,
+                         camera_record(camera, view, projection).tobytes(),
+                         lights_record(scene, view).tobytes(), records.tobytes(), stats)
+        plan.seconds = time.perf_counter() - start
+        return plan
+
+    @staticmethod
+    def _level_of_detail(table: ActorTable, scene: Scene, drawn: np.ndarray,
+                         depths: np.ndarray, height: int) -> np.ndarray:
+        """The mesh id each drawn actor is drawn with: its own, or for a tessellation of
+        "auto" the level render/lod.py chooses for its size on screen."""
+        mesh_ids = table.mesh_ids[drawn]
+        lod_ids = table.lod_ids[drawn]
+        for lod_id, kind in enumerate(table.lod_kinds):
+            where = np.flatnonzero(lod_ids == lod_id)
+            if not len(where):
+                continue
+            radii = table.radii[drawn[where]]
+            levels = levels_for(kind, projected_radii(scene.camera, radii, depths[where],
+                                                      height))
+            for level in np.unique(levels).tolist():
+                mesh_ids[where[levels == level]] = table.mesh_id(lod_mesh(kind, level),
+                                                                 f"{kind}:{level}")
+        return mesh_ids
 
 
-def _level_of_detail(drawn: list[RenderActor], camera: Camera, depths: np.ndarray,
-                     radii: np.ndarray, height: int) -> list[tuple[MeshData, str]]:
-    """The mesh each actor is drawn with: its own, or for a tessellation of "auto" the
-    level render/lod.py chooses for its size on screen."""
-    meshes = [(a.mesh, a.mesh_key) for a in drawn]
-    kinds: dict[str, list[int]] = {}
-    for index, actor in enumerate(drawn):
-        if actor.lod is not None:
-            kinds.setdefault(actor.lod, []).append(index)
-    for kind, indices in kinds.items():
-        where = np.array(indices)
-        levels = levels_for(kind, projected_radii(camera, radii[where], depths[where], height))
-        for index, level in zip(indices, levels.tolist(), strict=True):
-            meshes[index] = (lod_mesh(kind, level), f"{kind}:{level}")
-    return meshes
+def _ranks(keys: list) -> np.ndarray:
+    """Each key's place in their sorted order."""
+    ranks = np.empty(len(keys), np.intp)
+    ranks[sorted(range(len(keys)), key=keys.__getitem__)] = np.arange(len(keys))
+    return ranks
 
 
-def _runs(drawn: list[RenderActor], meshes: list[tuple[MeshData, str]],
-          keys: list[tuple[GroupKey, str]], stats: FrameStats) -> list[Run]:
-    """One run per stretch of sorted actors sharing a material group and a mesh (`keys`:
-    each actor's group and mesh key; `meshes`: the mesh each is drawn with)."""
-    runs: list[Run] = []
-    count = len(drawn)
-    instanced = start = 0
-    while start < count:
-        actor, key = drawn[start], keys[start]
-        end = start + 1
-        while end < count and keys[end] == key:
-            end += 1
-        runs.append(Run(actor.material, *meshes[start], start, end - start))
-        instanced += end - start > 1
-        start = end
-    stats.instanced_groups = instanced
+def _runs(table: ActorTable, groups: np.ndarray, mesh_ids: np.ndarray,
+          material_ids: np.ndarray, stats: FrameStats) -> list[Run]:
+    """One run per stretch of sorted actors sharing a material group and a mesh."""
+    count = len(groups)
+    breaks = np.flatnonzero((groups[1:] != groups[:-1]) | (mesh_ids[1:] != mesh_ids[:-1])) + 1
+    starts = np.concatenate([[0], breaks]).astype(np.intp) if count else np.zeros(0, np.intp)
+    counts = np.diff(np.append(starts, count))
+    materials, meshes = table.materials, table.meshes
+    runs = [Run(materials[material], *meshes[mesh], start, instances)
+            for start, instances, material, mesh in zip(
+                starts.tolist(), counts.tolist(), material_ids[starts].tolist(),
+                mesh_ids[starts].tolist(), strict=True)]
+    stats.instanced_groups = int((counts > 1).sum())
     stats.draws = len(runs)
     stats.actors_drawn = count
     return runs

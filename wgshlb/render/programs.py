@@ -134,6 +134,9 @@ class Programs:
             weakref.WeakValueDictionary()
         self._failed_serial: dict[str, int] = {}  # name -> serial of the failure shown
         self._serials = itertools.count()
+        # Grows with each shader state made and each program settled: what the frame
+        # planner watches to ask again which program draws a material (plan.Generation).
+        self.generation = 0
         # Its layout matches no block's: no material's bytes are ever "compatible" with it.
         self.fallback = Program("fallback", FALLBACK_GLSL, (-1, (), ()), -1, 0, Status.READY)
 
@@ -188,6 +191,7 @@ class Programs:
 
     def _register(self, shader: Shader, program: Program) -> ShaderState:
         state = ShaderState(shader.name, program, program.layout)
+        self.generation += 1
         self.states[id(shader)] = state
         # Popped when the Shader dies, before its id can be reused; the finalizer holds
         # the dict, not this object, and is not run at exit.
@@ -218,6 +222,7 @@ class Programs:
         self._settle(program, diagnostics)
 
     def _settle(self, program: Program, diagnostics: list[Diagnostic]) -> None:
+        self.generation += 1
         if diagnostics:
             program.status, program.diagnostics = Status.FAILED, diagnostics
             for name in program.names:

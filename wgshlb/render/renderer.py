@@ -26,10 +26,10 @@ from wgshlb.glsl.bindings import (
 )
 from wgshlb.glsl.proven import ProvenShaders
 from wgshlb.gpu.device import request_device
-from wgshlb.material import Material
+from wgshlb.material import CHANGES, Material
 from wgshlb.render.batches import MaterialArrays
 from wgshlb.render.frame_data import ACTOR_DTYPE, CAMERA_DTYPE, LIGHTS_DTYPE
-from wgshlb.render.plan import FramePlan, GroupKey, Run, plan_frame
+from wgshlb.render.plan import FramePlan, FramePlanner, GroupKey, Run
 from wgshlb.render.programs import (
     FAILED,
     PENDING,
@@ -191,6 +191,10 @@ class Renderer:
         self._actor_buffer, self._actor_group = self._actor_storage(ACTOR_DTYPE.itemsize)
         self._actor_bytes = b""  # what the actor buffer holds
         self._fallback_group: wgpu.GPUBindGroup | None = None
+        self._planner = FramePlanner(self._material_group, lambda: self._programs.generation)
+        # Batched: the materials list, material stamp and program generation of the last
+        # records written; a frame where none moved writes no record and asks no material.
+        self._records_written: tuple[list[Material], int, int] = ([], -1, -1)
 
     def _material_layout(self, textures: int) -> wgpu.GPUBindGroupLayout:
         layout = self._material_layouts.get(textures)
@@ -349,11 +353,11 @@ class Renderer:
 
     def prepare(self, scene: Scene, actors: list[RenderActor], width: int,
                 height: int) -> FramePlan:
-        """The update and lights phases (plan.plan_frame), with the materials sorted by
+        """The update and lights phases (plan.FramePlanner), with the materials sorted by
         the pipeline each is drawn with now. Collects finished background compiles
         first; a blocking renderer compiles each new shader here."""
         self._programs.poll()
-        return plan_frame(scene, actors, width, height, self._material_group)
+        return self._planner.plan(scene, actors, width, height)
 
     def execute(self, plan: FramePlan, target: FrameTarget) -> DrawnFrame:
         """Upload what changed, encode the planned draws into `target` and submit;
@@ -407,8 +411,15 @@ class Renderer:
         """Batched: write the records of the materials in view whose values changed. A
         material drawn with a stand-in reading another block layout keeps the bytes it
         had (they would be misread)."""
+        listed, stamp, generation = self._records_written
+        materials = plan.materials
+        if materials is listed and generation == self._programs.generation:
+            if stamp == CHANGES.count:
+                return
+            materials = [m for m in materials if m.stamp > stamp]
+        self._records_written = (plan.materials, CHANGES.count, self._programs.generation)
         fallback = self._programs.fallback
-        for material in plan.materials:
+        for material in materials:
             program, state = self._choose(material)
             if program is fallback:
                 continue

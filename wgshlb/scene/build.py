@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from wgshlb import files
+from wgshlb.changes import ChangeCounter
 from wgshlb.glsl.targets import DEFAULT_TARGET
 from wgshlb.language.cache import ParseCache
 from wgshlb.language.library import Library, load_library
@@ -28,9 +29,15 @@ from wgshlb.texture.texture import TextureValueError, default_problems, texture_
 SCENE_RULES = DEFAULT_TARGET.language_rules
 
 
+# Every change to any RenderActor: its `stamp` is the count at its last change.
+ACTOR_CHANGES = ChangeCounter()
+
+
 @dataclass
 class RenderActor:
-    """An actor ready to draw: its mesh, its Material and its transform."""
+    """An actor ready to draw: its mesh, its Material and its transform. Each assignment
+    stamps it (wgshlb.changes): the frame planner keeps the actors as arrays and reads
+    again only those whose stamp moved. Values are replaced, never mutated in place."""
 
     name: str
     mesh: MeshData
@@ -41,6 +48,10 @@ class RenderActor:
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     visible: bool = True
     lod: str | None = None  # a built-in mesh kind drawn at the level its size needs
+
+    def __setattr__(self, name: str, value: object) -> None:
+        object.__setattr__(self, name, value)
+        object.__setattr__(self, "stamp", ACTOR_CHANGES.stamp())
 
 
 @dataclass
