@@ -21,6 +21,7 @@ from wgshlb.language.library import load_library
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 from bench_language import cpu_name  # noqa: E402
+from bench_pygfx import pygfx_python  # noqa: E402
 
 GENERATED_SHADER = """Shader Generated{index}
 {{
@@ -144,33 +145,42 @@ def main() -> None:
     cold_start(args.repeats)
 
 
-def render_seconds(environment: dict[str, str], output: Path) -> float:
-    """`wgshlb render assets/scenes/demo.toml` as a whole process, in seconds."""
+def process_seconds(command: list[str], environment: dict[str, str]) -> float:
+    """One whole process, in seconds."""
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "wgshlb", "render", "assets/scenes/demo.toml", "-o",
-                    str(output)], cwd=ROOT, env=environment, capture_output=True, check=True,
+    subprocess.run(command, cwd=ROOT, env=environment, capture_output=True, check=True,
                    timeout=300)
     return time.perf_counter() - start
 
 
 def cold_start(repeats: int) -> None:
     """The whole command, first run (empty parse cache, proven-shader store and Mesa
-    shader cache) and run again (all three warm)."""
-    print(f"\n`wgshlb render assets/scenes/demo.toml` end to end (960x400), seconds, median "
-          f"of {repeats}:")
-    base = {k: v for k, v in os.environ.items()
-            if not k.startswith("MESA_SHADER_CACHE") and k != "WGSHLB_CACHE_DIR"}
-    first, again = [], []
-    for _ in range(repeats):
-        with tempfile.TemporaryDirectory() as folder:
-            environment = {**base, "WGSHLB_CACHE_DIR": f"{folder}/wgshlb",
-                           "MESA_SHADER_CACHE_DIR": f"{folder}/mesa"}
-            first.append(render_seconds(environment, Path(folder) / "demo.png"))
-            again.append(render_seconds(environment, Path(folder) / "demo.png"))
-    print(f"{'first run':<12}{statistics.median(first):>8.2f}   "
-          f"({', '.join(f'{t:.2f}' for t in first)})")
-    print(f"{'run again':<12}{statistics.median(again):>8.2f}   "
-          f"({', '.join(f'{t:.2f}' for t in again)})")
+    shader cache) and run again (all three warm); pygfx drawing a like scene (three
+    spheres, two lights, 960x400) once, first with an empty Mesa cache and again."""
+    print(f"\nthe first picture, end to end (960x400), seconds, median of {repeats}:")
+    base = {k: v for k, v in os.environ.items()  # PYTHONPATH: keep the venvs apart
+            if not k.startswith("MESA_SHADER_CACHE") and k not in ("WGSHLB_CACHE_DIR",
+                                                                    "PYTHONPATH")}
+    python = pygfx_python()
+    commands = {"wgshlb render demo.toml": lambda folder: [
+        sys.executable, "-m", "wgshlb", "render", "assets/scenes/demo.toml", "-o",
+        f"{folder}/demo.png"]}
+    if isinstance(python, Path):
+        commands["pygfx, 3 spheres"] = lambda folder: [
+            str(python), "scripts/bench_pygfx.py", "--worker", "--picture", f"{folder}/p.npy"]
+    print(f"{'':<26}{'first run':>10}{'run again':>10}")
+    for name, command in commands.items():
+        first, again = [], []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as folder:
+                environment = {**base, "WGSHLB_CACHE_DIR": f"{folder}/wgshlb",
+                               "MESA_SHADER_CACHE_DIR": f"{folder}/mesa"}
+                first.append(process_seconds(command(folder), environment))
+                again.append(process_seconds(command(folder), environment))
+        print(f"{name:<26}{statistics.median(first):>10.2f}{statistics.median(again):>10.2f}",
+              flush=True)
+    if isinstance(python, str):
+        print(f"pygfx: {python}")
 
 
 if __name__ == "__main__":

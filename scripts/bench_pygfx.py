@@ -14,6 +14,9 @@ Two roles:
 
   builds the scene, times ``frames`` frames after 3 warm-up frames for each count and
   material mode, and prints one JSON line to stdout.
+* ``python scripts/bench_pygfx.py --worker --picture OUT.npy`` draws the demo scene's
+  like (three Phong spheres, a point and a spot light, 960x400) once and saves the image:
+  what bench_load.py times as a whole process against ``wgshlb render``.
 
 The scene: N spheres of radius 1 (one shared geometry) in a grid of ceil(sqrt(N)) per row,
 2.5 apart, centered in the XY plane; a perspective camera (vertical fov 40 degrees, near 0.1,
@@ -260,6 +263,42 @@ def worker(counts: list[int], frames: int, size: int) -> dict[str, Any]:
     }
 
 
+def pygfx_python() -> Path | str:
+    """The pygfx venv's python (made on first use), or why there is none; never raises."""
+    try:
+        return ensure_pygfx_venv()
+    except Exception as error:  # a bench reports, never stops
+        return f"pygfx venv failed: {type(error).__name__}: {error}."
+
+
+def picture(output: Path) -> None:
+    """Three spheres side by side as demo.toml has them, drawn once, saved as .npy."""
+    import numpy as np
+    import pygfx as gfx
+    import wgpu
+    from rendercanvas.offscreen import RenderCanvas
+
+    gfx.renderers.wgpu.select_adapter(_choose_adapter(wgpu))
+    canvas = RenderCanvas(size=(960, 400), pixel_ratio=1)
+    renderer = gfx.renderers.WgpuRenderer(canvas, pixel_scale=1, ppaa="none")
+    scene = gfx.Scene()
+    geometry = gfx.sphere_geometry(1, 64, 32)
+    for x, color in ((-2.6, (0.8, 0.2, 0.2)), (0.0, (0.9, 0.9, 0.9)), (2.6, (0.2, 0.5, 0.9))):
+        mesh = gfx.Mesh(geometry, gfx.MeshPhongMaterial(color=color))
+        mesh.local.position = (x, 0.0, 0.0)
+        scene.add(mesh)
+    point = gfx.PointLight()
+    point.local.position = (-4.0, 4.0, 6.0)
+    spot = gfx.SpotLight(angle=0.7)
+    spot.local.position = (4.0, 5.0, 4.0)
+    scene.add(point, spot, gfx.AmbientLight())
+    camera = gfx.PerspectiveCamera(30.0, 960 / 400, depth_range=(0.1, 100.0))
+    camera.local.position = (0.0, 1.0, 9.0)
+    camera.look_at((0.0, 0.0, 0.0))
+    canvas.request_draw(lambda: renderer.render(scene, camera))
+    np.save(output, np.asarray(canvas.draw()))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -269,7 +308,12 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=20,
                         help="timed frames per case, after 3 warm-up frames")
     parser.add_argument("--size", type=int, default=256)
+    parser.add_argument("--picture", type=Path, help="with --worker: draw the three-sphere "
+                        "scene once into this .npy file and exit")
     args = parser.parse_args()
+    if args.worker and args.picture:
+        picture(args.picture)
+        return
     if args.frames < 1 or args.size < 1 or min(args.counts) < 1:
         parser.error("--frames, --size and --counts must be positive")
     if not args.worker:
