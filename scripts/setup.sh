@@ -7,7 +7,8 @@ VENV="$ROOT/.venv"
 PYTHON="${PYTHON:-python3}"
 
 missing=()
-for package in mesa-vulkan-drivers libvulkan1 "$@"; do
+# EGL and Mesa's GL driver: the OpenGL backend and the layout comparison (no display needed).
+for package in mesa-vulkan-drivers libvulkan1 libegl1 libegl-mesa0 libgl1-mesa-dri "$@"; do
     dpkg-query -W -f='${Status}' "$package" 2>/dev/null | grep -q "install ok installed" \
         || missing+=("$package")
 done

@@ -209,12 +209,31 @@ def cmd_layout(args: argparse.Namespace) -> int:
     problems = [d for s in shaders for d in target.check(s)]  # a block over its limit
     if problems:
         raise DiagnosticError(problems)
+    if args.compare:
+        return _compare_layouts(shaders, args)
     layouts = [(s, layout_block(s.properties, args.rules, target.storage)) for s in shaders]
     if args.json:
         print(json.dumps({"shaders": [_layout_json(s, lay, target) for s, lay in layouts]},
                          indent=2))
     else:
         print("\n\n".join(_layout_table(s, lay, target) for s, lay in layouts))
+    return 0
+
+
+def _compare_layouts(shaders: list[Shader], args: argparse.Namespace) -> int:
+    """`layout --compare`: every layout source side by side (compare/layout_table.py)."""
+    from wgshlb.compare.blocks import frame_block, material_block
+    from wgshlb.compare.layout_table import compare_layouts, comparison_text
+
+    if args.block == "material":
+        blocks = [(s.name, material_block(s)) for s in shaders]
+    else:  # the frame blocks are the templates': the same for every shader
+        blocks = [(args.block, frame_block(args.block))]
+    results = [compare_layouts(name, block) for name, block in blocks]
+    if args.json:
+        print(json.dumps({"shaders": [r.as_json() for r in results]}, indent=2))
+    else:
+        print("\n\n".join(comparison_text(r) for r in results))
     return 0
 
 
@@ -387,6 +406,11 @@ def build_parser() -> argparse.ArgumentParser:
     layout.add_argument("--target", choices=TARGETS, default=DEFAULT_TARGET.name,
                         help="whose std140 declared types (glsl_type) to show")
     layout.add_argument("--json", action="store_true", help="machine-readable output")
+    layout.add_argument("--compare", action="store_true",
+                        help="every layout source side by side: the Python engine, glslang, "
+                             "naga and the OpenGL driver")
+    layout.add_argument("--block", choices=("material", "camera", "lights"),
+                        default="material", help="with --compare: the block compared")
     layout.set_defaults(run=cmd_layout)
 
     glsl = commands.add_parser("glsl", help="print a shader's assembled GLSL")
