@@ -1,4 +1,4 @@
-"""The `wgshlb` command line: check, layout, glsl, render, edit."""
+"""The `wgshlb` command line: check, layout, glsl, render, compare, edit."""
 
 from __future__ import annotations
 
@@ -23,10 +23,12 @@ from wgshlb.glsl.glslang_check import GlslangUnavailable, glslang_diagnostics
 from wgshlb.glsl.proven import ProvenShaders
 from wgshlb.glsl.targets import DEFAULT_TARGET, TARGETS, VULKAN, Target
 from wgshlb.gpu.device import NoAdapterError
+from wgshlb.gpu.gl import GlUnavailable
 from wgshlb.language.cache import default_cache
 from wgshlb.language.library import load_library, parse_source, read_source
 from wgshlb.language.model import Shader, TextureProperty
 from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
+from wgshlb.render.gl_renderer import GL_LAYOUTS, GlBackendError, GlRenderer
 from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
 from wgshlb.render.renderer import BINDINGS, FrameStats, Renderer
@@ -332,6 +334,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     width, height = args.size or session.scene.size
     # Scenes under --root are untrusted: every shader goes through the worker.
     proven = None if root is not None else ProvenShaders.default()
+    if args.backend == "gl":
+        return _render_gl(args, session, width, height)
     with _early_compiler(session, proven, args.binding == "batched") as compiler, \
             Renderer(binding=args.binding, compiler=compiler, proven=proven) as renderer:
         largest = renderer.device.limits["max-texture-dimension-2d"]
@@ -346,6 +350,25 @@ def cmd_render(args: argparse.Namespace) -> int:
         reports = (check_non_finite(renderer, session.scene, session.actors,
                                     session.materials, width, height)
                    if args.check_nan else [])
+    return _write_render(args, cache, frame, timings, reports, width, height)
+
+
+def _render_gl(args: argparse.Namespace, session: Session, width: int, height: int) -> int:
+    """`render --backend gl`: the same plan through OpenGL (render/gl_renderer.py)."""
+    if args.msaa != 1:
+        raise UsageError("--backend gl renders without MSAA: use --msaa 1")
+    with GlRenderer(args.gl_layout) as renderer:
+        frame = renderer.render(session.scene, session.actors, width, height)
+        timings = _timed_frames(renderer, session, width, height, args)
+        reports = (check_non_finite(renderer, session.scene, session.actors,
+                                    session.materials, width, height)
+                   if args.check_nan else [])
+    return _write_render(args, default_cache(), frame, timings, reports, width, height)
+
+
+def _write_render(args: argparse.Namespace, cache: object, frame: object, timings: list,
+                  reports: list, width: int, height: int) -> int:
+    """The outputs of `render`, whichever backend drew the frame."""
     write_png(args.output, frame.image)
     print(f"wrote {args.output} ({width}x{height}, msaa {args.msaa})")
     if args.float:
@@ -362,6 +385,40 @@ def cmd_render(args: argparse.Namespace) -> int:
         if reports:
             return 1
         print("no NaN or Inf in any material's output")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Vulkan against OpenGL on one scene: rows `name value`, a heat map, exit 1 over the
+    tolerance."""
+    from wgshlb.compare.images import compare_backends
+
+    if args.size and min(args.size) < 1:
+        raise UsageError(f"--size must be positive, got {args.size[0]} {args.size[1]}")
+    if args.tolerance < 0:
+        raise UsageError(f"--tolerance must be at least 0, got {args.tolerance}")
+    files.check_output(args.output)
+    if not args.output.name.lower().endswith(".png"):
+        raise UsageError(f"-o {args.output}: the image is written as PNG; name it OUT.png")
+    session = Session.open(args.scene, default_cache(), _root(args))
+    _print_diagnostics(session.file.warnings)
+    width, height = args.size or session.scene.size
+    result = compare_backends(session, width, height, args.gl_layout)
+    print(f"vulkan against gl ({args.gl_layout} material blocks), {width}x{height}:")
+    rows = result.overall.rows("overall")
+    for name, found in result.materials.items():
+        rows += found.rows(name)
+    for name, value in rows:
+        print(f"  {name} {value:.3g}" if isinstance(value, float) else f"  {name} {value}")
+    write_png(args.output, result.heat)
+    print(f"wrote {args.output} (difference heat map: black equal, red 4, yellow 16, "
+          f"white 64+ steps of 1/255)")
+    if result.overall.max_abs > args.tolerance:
+        over = [n for n, d in result.materials.items() if d.max_abs > args.tolerance]
+        print(f"{args.scene}: error: the backends differ by {result.overall.max_abs:.3g}, over "
+              f"the tolerance {args.tolerance:.3g}" + (f" (materials: {', '.join(over)})"
+                                                        if over else ""), file=sys.stderr)
+        return 1
     return 0
 
 
@@ -383,6 +440,11 @@ def cmd_edit(args: argparse.Namespace) -> int:
     if args.screenshot is not None:
         print(f"wrote {args.screenshot}")
     return 0
+
+
+GL_LAYOUT_HELP = ("std140 (default): the block declared std140 and filled at the driver's "
+                  "offsets; shared: declared with GL's default layout but filled with std140 "
+                  "bytes, the mistake a port makes")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -436,12 +498,32 @@ def build_parser() -> argparse.ArgumentParser:
                         help="batched: a shader's materials in one array of records, one "
                              "draw per (shader, mesh); per-material: a buffer and bind "
                              "group each (default: batched)")
+    render.add_argument("--backend", choices=("vulkan", "gl"), default="vulkan",
+                        help="vulkan: wgpu through naga (default); gl: OpenGL 4.5 on EGL from "
+                             "the gl target's GLSL, blocks filled at the driver's offsets")
+    render.add_argument("--gl-layout", choices=GL_LAYOUTS, default="std140",
+                        help=GL_LAYOUT_HELP)
     render.add_argument("--check-nan", action="store_true",
                         help="report materials whose output has NaN or Inf (exit 1 if any)")
     render.add_argument("--root", type=Path, metavar="DIR",
                         help="every path the scene names (the scene too) must resolve "
                              "inside DIR: for scenes you did not write")
     render.set_defaults(run=cmd_render)
+
+    compare = commands.add_parser("compare", help="render a scene through Vulkan and OpenGL "
+                                  "and compare the pictures")
+    compare.add_argument("scene", type=Path)
+    compare.add_argument("-o", "--output", type=Path, default=Path("out/compare.png"),
+                         help="the difference heat map (default: out/compare.png)")
+    compare.add_argument("--size", type=int, nargs=2, metavar=("W", "H"),
+                         help="image size (default: the scene's)")
+    compare.add_argument("--tolerance", type=float, default=1 / 255,
+                         help="exit 1 when the largest difference is over it (default 1/255)")
+    compare.add_argument("--gl-layout", choices=GL_LAYOUTS, default="std140",
+                         help=GL_LAYOUT_HELP)
+    compare.add_argument("--root", type=Path, metavar="DIR",
+                         help="every path the scene names must resolve inside DIR")
+    compare.set_defaults(run=cmd_compare)
 
     edit = commands.add_parser("edit", help="edit a scene's materials live in a window")
     edit.add_argument("scene", type=Path, nargs="?", default=DEFAULT_SCENE,
@@ -488,7 +570,8 @@ def _main(argv: list[str] | None) -> int:
     except DiagnosticError as error:
         _print_diagnostics(error.diagnostics)
         return 1
-    except (CompilerUnavailable, NoAdapterError, files.FileError) as error:
+    except (CompilerUnavailable, NoAdapterError, files.FileError, GlUnavailable,
+            GlBackendError) as error:
         print(f"wgshlb: {error}", file=sys.stderr)
         return 1
     except BrokenPipeError:  # before OSError, which it is a kind of

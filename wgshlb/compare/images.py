@@ -1,0 +1,68 @@
+"""`wgshlb compare SCENE`: the same scene through Vulkan (wgpu) and OpenGL, the whole frame
+and each material's actors alone (as --check-nan draws them, so a material hidden
+behind another still shows its own difference), with a heat map of the difference."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wgshlb.render.gl_renderer import GlRenderer
+from wgshlb.render.renderer import Renderer
+from wgshlb.session import Session
+
+STEP = 1 / 255  # one 8-bit step: the default tolerance and the pixel count's threshold
+
+
+@dataclass(frozen=True)
+class Difference:
+    max_abs: float
+    rmse: float
+    pixels_over: int  # pixels where some channel differs by more than one 8-bit step
+
+    def rows(self, prefix: str) -> list[tuple[str, float | int]]:
+        return [(f"{prefix} max abs diff", self.max_abs), (f"{prefix} rmse", self.rmse),
+                (f"{prefix} pixels over 1/255", self.pixels_over)]
+
+
+def difference(a: np.ndarray, b: np.ndarray) -> Difference:
+    diff = np.abs(a.astype(np.float64) - b.astype(np.float64))
+    return Difference(float(diff.max(initial=0.0)), float(np.sqrt(np.mean(diff**2)))
+                      if diff.size else 0.0, int((diff.max(axis=-1) > STEP).sum()))
+
+
+def heat_map(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The largest channel difference per pixel as black (equal) through red (4 steps)
+    and yellow (16) to white (64 or more), log-scaled: small and large both show."""
+    diff = np.abs(a - b).max(axis=-1) / STEP
+    level = np.clip(np.log2(np.maximum(diff, 1.0)) / 6.0, 0.0, 1.0)  # 1 step .. 64 steps
+    image = np.zeros((*diff.shape, 4), np.float32)
+    image[..., 0] = np.clip(level * 3.0, 0.0, 1.0)
+    image[..., 1] = np.clip(level * 3.0 - 1.0, 0.0, 1.0)
+    image[..., 2] = np.clip(level * 3.0 - 2.0, 0.0, 1.0)
+    image[..., 3] = 1.0
+    return image
+
+
+@dataclass(frozen=True)
+class BackendComparison:
+    overall: Difference
+    materials: dict[str, Difference]  # by the scene's material name
+    heat: np.ndarray
+
+
+def compare_backends(session: Session, width: int, height: int,
+                     gl_layout: str = "std140") -> BackendComparison:
+    names = {id(m): name for name, m in session.materials.items()}
+    with Renderer() as vulkan, GlRenderer(gl_layout) as gl:
+        def both(actors: list) -> tuple[np.ndarray, np.ndarray]:
+            return (vulkan.render(session.scene, actors, width, height).image,
+                    gl.render(session.scene, actors, width, height).image)
+
+        whole = both(session.actors)
+        materials = {}
+        for material in dict.fromkeys(a.material for a in session.actors if a.visible):
+            own = [a for a in session.actors if a.material is material]
+            materials[names.get(id(material), material.shader.name)] = difference(*both(own))
+    return BackendComparison(difference(*whole), materials, heat_map(*whole))

@@ -1,0 +1,271 @@
+"""The OpenGL backend (`wgshlb render --backend gl`): the same frame plan (plan.py) drawn
+through OpenGL 4.5 core (moderngl on EGL, gpu/gl.py) from the `gl` target's GLSL.
+
+As the original C++ program did, each material's block is filled at the offsets the GL
+driver reports for it (queried once per program, not assumed). With
+`gl_layout="shared"` the block is declared with GL's default layout and filled with
+the std140 bytes anyway: the mistake a port makes, which compare.py measures.
+
+What differs from Vulkan and is handled here: bindings are flat (the gl target's); the
+first instance is a uniform (gl_InstanceID counts from 0); reversed Z needs
+glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE); GL's rows start at the bottom, so the
+image is flipped on readback; GL drops vertex inputs a program does not read, so the
+vertex format pads them. MSAA is not offered on this backend.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from wgshlb.glsl.assemble import assemble_fragment
+from wgshlb.glsl.bindings import (
+    VERTEX_ATTRIBUTES,
+    VERTEX_DTYPE,
+    flattened_binding,
+    texture_unit,
+)
+from wgshlb.glsl.targets import GL
+from wgshlb.gpu.gl import DriverUniform, block_uniforms, gl_context, gl_functions
+from wgshlb.layout.block import member_view
+from wgshlb.material import Material
+from wgshlb.render.plan import FramePlan, FramePlanner, GroupKey
+from wgshlb.render.renderer import RenderedFrame
+from wgshlb.render.stats import FrameStats, FrameTimes
+from wgshlb.scene.build import RenderActor
+from wgshlb.scene.meshes import MeshData
+from wgshlb.scene.model import Scene
+from wgshlb.texture.images import mip_chain
+from wgshlb.texture.texture import Sampling, Texture
+
+GL_LAYOUTS = ("std140", "shared")
+_BLOCK = "MaterialBlock"
+_WRAP = {"repeat": "GL_REPEAT", "clamp": "GL_CLAMP_TO_EDGE", "mirror": "GL_MIRRORED_REPEAT"}
+
+
+class GlBackendError(RuntimeError):
+    """The GL driver refused a program; the message has its log."""
+
+
+@dataclass(eq=False)
+class _GlProgram:
+    program: Any  # moderngl.Program
+    block_size: int
+    uniforms: dict[str, DriverUniform]  # the material block as the driver laid it out
+    arrays: dict[str, Any] = field(default_factory=dict)  # mesh key -> VertexArray
+
+
+class GlRenderer:
+    """Renders plans through OpenGL; `render` has the wgpu Renderer's signature."""
+
+    def __init__(self, gl_layout: str = "std140") -> None:
+        if gl_layout not in GL_LAYOUTS:
+            raise ValueError(f"gl_layout must be one of {', '.join(GL_LAYOUTS)}")
+        self.gl_layout = gl_layout
+        self.context = gl_context()
+        self._gl = gl_functions()
+        self._programs: dict[str, _GlProgram] = {}  # by GLSL text
+        self._meshes: dict[str, tuple[Any, Any, int]] = {}  # key -> (vbo, ibo, indices)
+        self._textures: dict[tuple, Any] = {}  # (id(image), srgb, mipmaps, Sampling)
+        self._blocks: dict[int, tuple[int, Any]] = {}  # id(material) -> (version, buffer)
+        self._vertex = GL.vertex_source()
+        self._planner = FramePlanner(self._material_group)
+        # Reversed Z as on Vulkan: depth 0..1, not GL's -1..1 (context state, kept).
+        self._gl.glClipControl(self._gl.GL_LOWER_LEFT, self._gl.GL_ZERO_TO_ONE)
+        self._camera = self.context.buffer(reserve=256)
+        self._lights = self.context.buffer(reserve=1024)
+
+    def close(self) -> None:
+        """Release this renderer's GL objects (the context is the process's: kept)."""
+        for program in self._programs.values():
+            for array in program.arrays.values():
+                array.release()
+            program.program.release()
+        for vertices, indices, _ in self._meshes.values():
+            vertices.release()
+            indices.release()
+        for made, _ in self._textures.values():
+            made.release()
+        for _, buffer in self._blocks.values():
+            buffer.release()
+        self._programs.clear()
+        self._meshes.clear()
+        self._textures.clear()
+        self._blocks.clear()
+
+    def __enter__(self) -> GlRenderer:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def _fragment(self, material: Material) -> str:
+        glsl = assemble_fragment(material.shader, GL).glsl
+        if self.gl_layout == "shared":
+            declared = GL.dialect.resource_layout("MaterialBlock")
+            glsl = glsl.replace(f"{declared} uniform {_BLOCK}", declared.replace(
+                "std140", "shared") + f" uniform {_BLOCK}", 1)
+        return glsl
+
+    def _program(self, material: Material) -> _GlProgram:
+        glsl = self._fragment(material)
+        found = self._programs.get(glsl)
+        if found is None:
+            try:
+                program = self.context.program(vertex_shader=self._vertex, fragment_shader=glsl)
+            except Exception as error:  # moderngl's compile or link error, with the log
+                raise GlBackendError(f"the GL driver refused shader "
+                                     f"'{material.shader.name}': {error}") from None
+            size, uniforms = block_uniforms(program.glo, _BLOCK)
+            found = self._programs[glsl] = _GlProgram(program, size, uniforms)
+        return found
+
+    def _material_group(self, material: Material) -> tuple[GroupKey, int]:
+        return (self._fragment(material), id(material)), 0
+
+    def _block_bytes(self, material: Material, program: _GlProgram) -> bytes:
+        """The material's values where the driver says they go (std140 mode); its std140
+        bytes as they are (shared mode: the port's mistake)."""
+        if self.gl_layout == "shared":
+            data = material.tobytes()
+            return data + bytes(max(program.block_size - len(data), 0))
+        out = np.zeros(max(program.block_size, 16) // 4, np.uint32)
+        for member in material.layout.members:
+            found = program.uniforms.get(f"{_BLOCK}.{member.name}"
+                                         f"{'[0]' if member.type.array_length else ''}")
+            if found is None:  # not active in this program
+                continue
+            element = member.type.element
+            values = member_view(material.buffer, member)
+            words = np.ascontiguousarray(values, dtype=values.dtype).view(np.uint32).reshape(
+                max(member.type.array_length, 1), element.columns if element.is_matrix else 1,
+                element.rows)
+            for index, elements in enumerate(words):
+                for column, rows in enumerate(elements):
+                    start = (found.offset + index * found.array_stride
+                             + column * found.matrix_stride) // 4
+                    out[start:start + len(rows)] = rows
+        return out.tobytes()
+
+    def _material_buffer(self, material: Material, program: _GlProgram,
+                         stats: FrameStats) -> Any:
+        kept = self._blocks.get(id(material))
+        if kept is not None and kept[0] == material.version:
+            return kept[1]
+        data = self._block_bytes(material, program)
+        if kept is None or kept[1].size < len(data):
+            buffer = self.context.buffer(data)
+        else:
+            buffer = kept[1]
+            buffer.write(data)
+        stats.material_bytes += len(data)
+        self._blocks[id(material)] = (material.version, buffer)
+        return buffer
+
+    def _mesh(self, key: str, mesh: MeshData) -> tuple[Any, Any, int]:
+        found = self._meshes.get(key)
+        if found is None:
+            found = self._meshes[key] = (self.context.buffer(mesh.vertices().tobytes()),
+                                         self.context.buffer(mesh.indices.tobytes()),
+                                         len(mesh.indices))
+        return found
+
+    def _vertex_array(self, program: _GlProgram, key: str, mesh: MeshData) -> tuple[Any, int]:
+        vbo, ibo, count = self._mesh(key, mesh)
+        array = program.arrays.get(key)
+        if array is None:
+            formats, names = [], []
+            for attribute, name in zip(VERTEX_ATTRIBUTES, VERTEX_DTYPE.names, strict=True):
+                size = VERTEX_DTYPE.fields[name][0].itemsize
+                if attribute.name in program.program:
+                    formats.append(f"{size // 4}f")
+                    names.append(attribute.name)
+                else:  # dropped by the driver: skip its bytes
+                    formats.append(f"{size}x")
+            array = program.arrays[key] = self.context.vertex_array(
+                program.program, [(vbo, " ".join(formats), *names)], index_buffer=ibo,
+                index_element_size=4)
+        return array, count
+
+    def _texture(self, texture: Texture) -> Any:
+        sampling: Sampling = texture.sampling
+        key = (id(texture.image), texture.srgb, sampling)
+        found = self._textures.get(key)
+        if found is not None:
+            return found[0]
+        GL_ = self._gl
+        levels = mip_chain(texture.image.pixels, texture.srgb) if sampling.mipmaps \
+            else [texture.image.pixels]
+        height, width = levels[0].shape[:2]
+        made = self.context.texture((width, height), 4, np.ascontiguousarray(
+            levels[0][::-1]).tobytes(), internal_format=GL_.GL_SRGB8_ALPHA8 if texture.srgb
+            else None)
+        if len(levels) > 1:
+            made.build_mipmaps(0, len(levels) - 1)  # allocates the levels, then ours
+            for level, pixels in enumerate(levels[1:], start=1):
+                made.write(np.ascontiguousarray(pixels[::-1]).tobytes(), level=level)
+        GL_.glBindTexture(GL_.GL_TEXTURE_2D, made.glo)
+        linear = sampling.filter == "linear"
+        minify = ((GL_.GL_LINEAR_MIPMAP_LINEAR if linear else GL_.GL_NEAREST_MIPMAP_NEAREST)
+                  if len(levels) > 1 else (GL_.GL_LINEAR if linear else GL_.GL_NEAREST))
+        GL_.glTexParameteri(GL_.GL_TEXTURE_2D, GL_.GL_TEXTURE_MIN_FILTER, minify)
+        GL_.glTexParameteri(GL_.GL_TEXTURE_2D, GL_.GL_TEXTURE_MAG_FILTER,
+                            GL_.GL_LINEAR if linear else GL_.GL_NEAREST)
+        GL_.glTexParameteri(GL_.GL_TEXTURE_2D, GL_.GL_TEXTURE_MAX_LEVEL, len(levels) - 1)
+        for axis in (GL_.GL_TEXTURE_WRAP_S, GL_.GL_TEXTURE_WRAP_T):
+            GL_.glTexParameteri(GL_.GL_TEXTURE_2D, axis, getattr(GL_, _WRAP[sampling.wrap]))
+        self._textures[key] = (made, texture.image)  # the image: its id stays its own
+        return made
+
+    def prepare(self, scene: Scene, actors: list[RenderActor], width: int,
+                height: int) -> FramePlan:
+        return self._planner.plan(scene, actors, width, height)
+
+    def render(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
+               msaa: int = 1) -> RenderedFrame:
+        if msaa != 1:
+            raise ValueError("the GL backend renders without MSAA (--msaa 1)")
+        start = time.perf_counter()
+        plan = self.prepare(scene, actors, width, height)
+        stats = plan.stats
+        context = self.context
+        color = context.renderbuffer((width, height), 4, dtype="f4")
+        depth = context.depth_renderbuffer((width, height))
+        target = context.framebuffer(color_attachments=[color], depth_attachment=depth)
+        target.use()
+        context.enable(context.DEPTH_TEST)
+        context.disable(context.CULL_FACE)
+        context.depth_func = ">"
+        target.clear(*plan.background, depth=0.0)
+        self._camera.write(plan.camera_bytes)
+        self._lights.write(plan.lights_bytes)
+        stats.frame_bytes += len(plan.camera_bytes) + len(plan.lights_bytes)
+        self._camera.bind_to_uniform_block(flattened_binding("Camera"))
+        self._lights.bind_to_uniform_block(flattened_binding("Lights"))
+        actors_buffer = context.buffer(plan.actor_bytes or bytes(144))
+        actors_buffer.bind_to_storage_buffer(flattened_binding("Actors"))
+        stats.actor_bytes += len(plan.actor_bytes)
+        planned = time.perf_counter()
+        for run in plan.runs:
+            program = self._program(run.material)
+            self._material_buffer(run.material, program, stats).bind_to_uniform_block(
+                flattened_binding("MaterialBlock"))
+            for index, texture in enumerate(run.material.textures.values()):
+                self._texture(texture).use(location=texture_unit(index))
+            if "wgshlb_baseInstance" in program.program:
+                program.program["wgshlb_baseInstance"].value = run.first_instance
+            array, count = self._vertex_array(program, run.mesh_key, run.mesh)
+            array.render(context.TRIANGLES, vertices=count, instances=run.instance_count)
+        encoded = time.perf_counter()
+        data = target.read(components=4, dtype="f4")
+        image = np.frombuffer(data, np.float32).reshape(height, width, 4)[::-1].copy()
+        actors_buffer.release()
+        target.release()
+        color.release()
+        depth.release()
+        times = FrameTimes(update=planned - start, encode=encoded - planned,
+                           gpu_readback=time.perf_counter() - encoded)
+        return RenderedFrame(image, stats, times)
