@@ -24,10 +24,17 @@ BLOCK_NAMES = {"material": "MaterialBlock", "camera": "Camera", "lights": "Light
 @dataclass(frozen=True)
 class Cell:
     offset: int
-    array_stride: int  # 0 when not an array
+    array_stride: int | None  # 0 when not an array; None where a source cannot see it
     matrix_stride: int  # 0 when not a matrix
 
-    def as_json(self) -> dict[str, int]:
+    def agrees(self, other: Cell | None) -> bool:
+        """Equal, where both know: an unseen stride is no difference."""
+        return other is not None and self.offset == other.offset \
+            and self.matrix_stride == other.matrix_stride \
+            and None in (self.array_stride, other.array_stride) \
+            or self == other
+
+    def as_json(self) -> dict[str, int | None]:
         return {"offset": self.offset, "array_stride": self.array_stride,
                 "matrix_stride": self.matrix_stride}
 

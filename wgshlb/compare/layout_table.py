@@ -32,7 +32,7 @@ class LayoutComparison:
     def differs(self, row: str) -> list[str]:
         reference = self.cells[REFERENCE][row]
         return [c for c in COLUMNS if c in self.cells and c != REFERENCE
-                and self.cells[c].get(row) != reference]
+                and (self.cells[c].get(row) is None or not reference.agrees(self.cells[c][row]))]
 
     def as_json(self) -> dict:
         return {
@@ -89,7 +89,9 @@ def _cell_text(cell: Cell | None) -> str:
     if cell is None:
         return "dropped"
     text = str(cell.offset)
-    if cell.array_stride:
+    if cell.array_stride is None:
+        text += " a?"
+    elif cell.array_stride:
         text += f" a{cell.array_stride}"
     if cell.matrix_stride:
         text += f" m{cell.matrix_stride}"
@@ -98,7 +100,8 @@ def _cell_text(cell: Cell | None) -> str:
 
 def comparison_text(result: LayoutComparison) -> str:
     """The table: `offset aARRAY_STRIDE mMATRIX_STRIDE`, `*` where a column differs from
-    wgshlb-std140, `dropped` where the driver has no such uniform."""
+    wgshlb-std140, `dropped` where the driver has no such uniform, `a?` where a source
+    cannot see a stride (naga reading a one-element array)."""
     shown = [c for c in COLUMNS if c in result.cells]
     width = max([len(r.name) + len(r.type) + 1 for r in result.block.rows] + [12])
     widths = {c: max(len(c), 12) for c in shown}
@@ -119,5 +122,5 @@ def comparison_text(result: LayoutComparison) -> str:
     for column, verdict in result.gl_400_core.items():
         said = verdict if isinstance(verdict, str) else "differs at " + ", ".join(verdict)
         lines.append(f"{column} under #version 400 core: {said}")
-    lines.append("* differs from wgshlb-std140; aN array stride, mN matrix stride")
+    lines.append("* differs from wgshlb-std140; aN array stride, mN matrix stride, a? not seen")
     return "\n".join(lines)

@@ -186,8 +186,10 @@ def naga(block: Block, device: object | None = None) -> Column:
     cells: dict[str, Cell | None] = {}
     for member in layout.members:
         first = offsets[(member.name, "first")]
+        element = offsets.get((member.name, "element"))
         cells[member.name] = Cell(
-            first, offsets[(member.name, "element")] - first if member.type.array_length else 0,
+            first, None if element is None and member.type.array_length else
+            (element - first if member.type.array_length else 0),
             offsets[(member.name, "column")] - first if member.type.element.is_matrix else 0)
     return None, cells
 
@@ -211,7 +213,7 @@ def _probe_reads(member: object) -> list[tuple[str, str]]:
         return f"{base}[{index}]" if member.type.array_length else base
 
     reads = [("first", scalar(at(0), 0))]
-    if member.type.array_length:
+    if member.type.array_length > 1:  # one element: its stride cannot be seen
         reads.append(("element", scalar(at(1), 0)))
     if element.is_matrix:
         reads.append(("column", scalar(at(0), 1)))

@@ -26,18 +26,25 @@ class GlUnavailable(RuntimeError):
 
 
 @cache
-def gl_context() -> Any:
-    """The process's headless GL 4.5 core context (a moderngl.Context), made current."""
+def _context() -> Any:
     try:
         import moderngl
     except ImportError as error:
         raise GlUnavailable(f"moderngl is not installed ({error})") from None
     try:
-        context = moderngl.create_standalone_context(backend="egl", require=REQUIRED_VERSION)
+        return moderngl.create_standalone_context(backend="egl", require=REQUIRED_VERSION)
     except Exception as error:  # EGL or the driver refused: any of their exceptions
         raise GlUnavailable(f"no OpenGL {REQUIRED_VERSION // 100}.{REQUIRED_VERSION % 100 // 10} "
                             f"context through EGL: {str(error).strip() or type(error).__name__}"
                             ) from None
+
+
+def gl_context() -> Any:
+    """The process's headless GL 4.5 core context (a moderngl.Context), made current:
+    each use asks for it again, since creating a wgpu device after it (wgpu probes EGL)
+    leaves no context current."""
+    context = _context()
+    context.__enter__()  # makes it current; there is nothing to go back to
     return context
 
 

@@ -43,6 +43,8 @@ from wgshlb.texture.texture import Sampling, Texture
 
 GL_LAYOUTS = ("std140", "shared")
 _BLOCK = "MaterialBlock"
+# ((width, height), framebuffer, color, depth): one target for the process's context.
+_TARGET: dict[str, tuple] = {}
 _WRAP = {"repeat": "GL_REPEAT", "clamp": "GL_CLAMP_TO_EDGE", "mirror": "GL_MIRRORED_REPEAT"}
 
 
@@ -220,6 +222,23 @@ class GlRenderer:
         self._textures[key] = (made, texture.image)  # the image: its id stays its own
         return made
 
+    def _framebuffer(self, width: int, height: int) -> Any:
+        """An rgba32float target with a depth buffer, the process's for the last size, as
+        the context is: moderngl rebinds the framebuffer bound before it makes a new one,
+        so that one is released only after its successor is bound."""
+        kept = _TARGET.get("last")
+        if kept is None or kept[0] != (width, height):
+            color = self.context.renderbuffer((width, height), 4, dtype="f4")
+            depth = self.context.depth_renderbuffer((width, height))
+            made = ((width, height), self.context.framebuffer(
+                color_attachments=[color], depth_attachment=depth), color, depth)
+            made[1].use()
+            if kept is not None:
+                for old in kept[1:]:
+                    old.release()
+            kept = _TARGET["last"] = made
+        return kept[1]
+
     def prepare(self, scene: Scene, actors: list[RenderActor], width: int,
                 height: int) -> FramePlan:
         return self._planner.plan(scene, actors, width, height)
@@ -231,10 +250,8 @@ class GlRenderer:
         start = time.perf_counter()
         plan = self.prepare(scene, actors, width, height)
         stats = plan.stats
-        context = self.context
-        color = context.renderbuffer((width, height), 4, dtype="f4")
-        depth = context.depth_renderbuffer((width, height))
-        target = context.framebuffer(color_attachments=[color], depth_attachment=depth)
+        context = gl_context()  # current again: a wgpu device may have been made since
+        target = self._framebuffer(width, height)
         target.use()
         context.enable(context.DEPTH_TEST)
         context.disable(context.CULL_FACE)
@@ -263,9 +280,6 @@ class GlRenderer:
         data = target.read(components=4, dtype="f4")
         image = np.frombuffer(data, np.float32).reshape(height, width, 4)[::-1].copy()
         actors_buffer.release()
-        target.release()
-        color.release()
-        depth.release()
         times = FrameTimes(update=planned - start, encode=encoded - planned,
                            gpu_readback=time.perf_counter() - encoded)
         return RenderedFrame(image, stats, times)
