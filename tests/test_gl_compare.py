@@ -20,11 +20,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image as PilImage
 from sphere_scene import continuous
-from test_layout_gpu import decl_strategy, parse_one
+from test_layout_gpu import Readback, check_readback, decl_strategy, parse_one
 
 from wgshlb.compare.blocks import Cell, frame_block, material_block
 from wgshlb.compare.layout_table import COLUMNS, compare_layouts
 from wgshlb.diagnostics import SourceFile
+from wgshlb.gpu.device import request_device
 from wgshlb.gpu.gl import GlUnavailable, gl_context, gl_functions
 from wgshlb.language.library import load_library, parse_source
 from wgshlb.language.model import Shader
@@ -112,6 +113,10 @@ def check_against_oracles(shader: Shader) -> None:
     theirs = glslang_layout(glsl_members(shader), "std140")
     assert {n: Cell(m.offset, m.array_stride, m.matrix_stride) for n, m in theirs.items()} \
         == result.cells["glslang-vulkan"] == reference
+    for rules in ("std430", "scalar"):  # the engine's other rules, against glslang's
+        theirs = glslang_layout(glsl_members(shader), rules)
+        assert {n: Cell(m.offset, m.array_stride, m.matrix_stride)
+                for n, m in theirs.items()} == result.cells[f"wgshlb-{rules}"], rules
     # The driver, asked here through another query.
     for rules in ("std140", "shared"):
         assert driver_layout(block_declaration(shader, rules), "MaterialBlock") == \
@@ -154,10 +159,19 @@ def test_the_torture_block_differs_where_the_notes_say(oracles_here: None) -> No
     assert result.gl_400_core == {"gl-std140": "same", "gl-shared": "same", "gl-packed": "same"}
 
 
-@settings(max_examples=120, deadline=None)
+@pytest.fixture(scope="module")
+def naga_readback() -> Readback:
+    return Readback(request_device())
+
+
+@settings(max_examples=200, deadline=None)
 @given(decls=st.lists(decl_strategy(), min_size=1, max_size=10))
-def test_random_blocks_agree(oracles_here: None, decls: list) -> None:
+def test_random_blocks_agree(oracles_here: None, naga_readback: Readback,
+                             decls: list) -> None:
     check_against_oracles(parse_one(decls))
+    # naga's column equals std140; that naga reads std140 bytes as the values they are
+    # is tests/test_layout_gpu.py's readback, run here on the same block.
+    check_readback(naga_readback, decls)
 
 
 @pytest.mark.parametrize("kind", ["camera", "lights"])

@@ -403,7 +403,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     session = Session.open(args.scene, default_cache(), _root(args))
     _print_diagnostics(session.file.warnings)
     width, height = args.size or session.scene.size
-    result = compare_backends(session, width, height, args.gl_layout)
+    result = compare_backends(session.scene, session.actors, session.materials, width, height,
+                              args.gl_layout)
     print(f"vulkan against gl ({args.gl_layout} material blocks), {width}x{height}:")
     rows = result.overall.rows("overall")
     for name, found in result.materials.items():

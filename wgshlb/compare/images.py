@@ -8,9 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wgshlb.material import Material
 from wgshlb.render.gl_renderer import GlRenderer
 from wgshlb.render.renderer import Renderer
-from wgshlb.session import Session
+from wgshlb.scene.build import RenderActor
+from wgshlb.scene.model import Scene
 
 STEP = 1 / 255  # one 8-bit step: the default tolerance and the pixel count's threshold
 
@@ -52,17 +54,18 @@ class BackendComparison:
     heat: np.ndarray
 
 
-def compare_backends(session: Session, width: int, height: int,
-                     gl_layout: str = "std140") -> BackendComparison:
-    names = {id(m): name for name, m in session.materials.items()}
+def compare_backends(scene: Scene, actors: list[RenderActor], materials: dict[str, Material],
+                     width: int, height: int, gl_layout: str = "std140") -> BackendComparison:
+    """`materials`: the scene's, by name (the names the rows show)."""
+    names = {id(m): name for name, m in materials.items()}
     with Renderer() as vulkan, GlRenderer(gl_layout) as gl:
-        def both(actors: list) -> tuple[np.ndarray, np.ndarray]:
-            return (vulkan.render(session.scene, actors, width, height).image,
-                    gl.render(session.scene, actors, width, height).image)
+        def both(drawn: list[RenderActor]) -> tuple[np.ndarray, np.ndarray]:
+            return (vulkan.render(scene, drawn, width, height).image,
+                    gl.render(scene, drawn, width, height).image)
 
-        whole = both(session.actors)
-        materials = {}
-        for material in dict.fromkeys(a.material for a in session.actors if a.visible):
-            own = [a for a in session.actors if a.material is material]
-            materials[names.get(id(material), material.shader.name)] = difference(*both(own))
-    return BackendComparison(difference(*whole), materials, heat_map(*whole))
+        whole = both(actors)
+        found = {}
+        for material in dict.fromkeys(a.material for a in actors if a.visible):
+            own = [a for a in actors if a.material is material]
+            found[names.get(id(material), material.shader.name)] = difference(*both(own))
+    return BackendComparison(difference(*whole), found, heat_map(*whole))
