@@ -17,6 +17,8 @@ from wgshlb.language.model import Shader
 from wgshlb.render.renderer import Renderer
 
 ROOT = Path(__file__).resolve().parent.parent
+# The shipped shaders, one a file: what `wgshlb check` with no paths checks.
+SHIPPED_SHADERS = len(list((ROOT / "assets/shaders").glob("*.shlb")))
 MAIN = "Method { color MainShader() { return vec4(1.0); } }"
 
 

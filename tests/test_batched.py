@@ -118,14 +118,14 @@ def test_random_materials_of_many_shaders_look_the_same_batched(
     shaders = [*library.shaders.values(), kinds()]
     materials = []
     for index in range(60):
-        material = Material(shaders[index % len(shaders)])
+        material = Material(shaders[(index // 3) % len(shaders)])  # each with every mesh
         random_values(material, rng)
         materials.append(material)
     actors = grid(materials, ["sphere", "box", "torus"])
     batched, single = both(renderer, per_material_renderer, SCENE, actors, (160, 160))
     assert np.abs(batched.image - single.image).max() <= ONE_STEP
     pairs = {(a.material.shader.name, a.mesh_key) for a in actors}
-    assert batched.stats.draws == len(pairs) == 15  # 5 shaders x 3 meshes
+    assert batched.stats.draws == len(pairs) == len(shaders) * 3  # every shader, 3 meshes
     assert single.stats.draws == 60
     assert batched.stats.bind_group_switches == len(shaders)
 

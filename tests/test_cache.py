@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from conftest import hang_guard
+from conftest import SHIPPED_SHADERS, hang_guard
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -362,7 +362,7 @@ def test_a_planted_pickle_does_not_run(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-m", "wgshlb.cli", "check"], cwd=ROOT,
                             capture_output=True, text=True, timeout=120, env=env)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.splitlines()[-1] == "parse cache: 0 hit(s), 4 miss(es)"
+    assert result.stdout.splitlines()[-1] == f"parse cache: 0 hit(s), {SHIPPED_SHADERS} miss(es)"
     assert not marker.exists()
     for entry in entries:  # the planted files were the ones looked at: replaced, or removed
         assert entry.read_bytes().startswith(b'{"format":"wgshlb-parse-cache"')

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from conftest import SHIPPED_SHADERS
+
 ROOT = Path(__file__).resolve().parent.parent
 BROKEN = (
     "Shader Broken {\n  Property {\n    vec5 v\n  }\n"
@@ -22,7 +24,7 @@ def wgshlb(*args: str) -> subprocess.CompletedProcess[str]:
 def test_check_default_library_is_valid() -> None:
     result = wgshlb("check")
     assert result.returncode == 0, result.stderr
-    assert "4 shader(s): 0 error(s)" in result.stdout
+    assert f"{SHIPPED_SHADERS} shader(s): 0 error(s)" in result.stdout
 
 
 def test_check_reports_errors_with_exit_1(tmp_path: Path) -> None:

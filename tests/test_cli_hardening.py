@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import require_adapter
+from conftest import SHIPPED_SHADERS, require_adapter
 from PIL import Image
 
 from wgshlb import __version__
@@ -88,7 +88,8 @@ def test_a_file_reached_twice_is_not_a_duplicate_of_itself(tmp_path: Path) -> No
     for paths in ([str(SHADERS), str(SHADERS / "phong.shlb")], [str(SHADERS), str(alias)]):
         result = wgshlb("check", *paths)
         assert result.returncode == 0, result.stderr
-        assert "checked 4 file(s), 4 shader(s): 0 error(s)" in result.stdout
+        assert f"checked {SHIPPED_SHADERS} file(s), {SHIPPED_SHADERS} shader(s): 0 error(s)" \
+            in result.stdout
         assert "duplicate" not in result.stderr
 
 
@@ -319,7 +320,8 @@ def test_version() -> None:
 def test_python_m_wgshlb_is_the_command() -> None:
     result = wgshlb("check")
     assert result.returncode == 0, result.stderr
-    assert "checked 4 file(s), 4 shader(s): 0 error(s)" in result.stdout
+    assert f"checked {SHIPPED_SHADERS} file(s), {SHIPPED_SHADERS} shader(s): 0 error(s)" \
+            in result.stdout
 
 
 @pytest.mark.parametrize("delay", [0.05, 0.2, 0.5, 1.0, 2.0])

@@ -122,7 +122,7 @@ def test_obj_fifo_is_refused(tmp_path: Path) -> None:
 def test_a_file_reached_twice_is_loaded_once(tmp_path: Path) -> None:
     alias = tmp_path / "alias.shlb"
     alias.symlink_to(SHADERS / "phong.shlb")
-    every = ["OrenNayar", "Phong", "TexturedPhong", "Toon"]
+    every = ["LayoutProbe", "OrenNayar", "Phong", "TexturedPhong", "Toon"]
     for paths, names in (
         ([SHADERS, SHADERS / "phong.shlb"], every),  # through its folder and by name
         ([SHADERS / "toon.shlb", SHADERS / "toon.shlb"], ["Toon"]),  # named twice
@@ -135,8 +135,8 @@ def test_a_file_reached_twice_is_loaded_once(tmp_path: Path) -> None:
     found, problems = shlb_files([SHADERS / "phong.shlb", alias, SHADERS])
     assert problems == []
     assert found[0] == SHADERS / "phong.shlb"  # the first path that reached it is kept
-    assert [p.name for p in found] == ["phong.shlb", "orennayar.shlb", "textured_phong.shlb",
-                                       "toon.shlb"]
+    assert [p.name for p in found] == ["phong.shlb", "layout_probe.shlb", "orennayar.shlb",
+                                       "textured_phong.shlb", "toon.shlb"]
 
 
 # --------------------------------------------------------------------------- path policy

@@ -14,6 +14,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from conftest import SHIPPED_SHADERS
 
 from wgshlb.diagnostics import DiagnosticError, SourceFile
 from wgshlb.glsl.assemble import assemble_fragment
@@ -210,7 +211,7 @@ def test_layout_json_per_target() -> None:
 def test_check_for_gl_compiles_with_glslang(glslang: str, tmp_path: Path) -> None:
     result = wgshlb("check", "--target", "gl")
     assert result.returncode == 0, result.stderr
-    assert "4 shader(s): 0 error(s)" in result.stdout
+    assert f"{SHIPPED_SHADERS} shader(s): 0 error(s)" in result.stdout
     bad = tmp_path / "bad.shlb"
     bad.write_text("Shader Bad\n{\n    Property { float k {0.5} }\n    Method\n    {\n"
                    "        color MainShader() {\n"
