@@ -25,8 +25,8 @@ from wgshlb.diagnostics import SourceFile
 from wgshlb.glsl import bindings
 from wgshlb.glsl.assemble import assemble_fragment
 from wgshlb.glsl.pipeline_state import VERTEX_LAYOUT
-from wgshlb.glsl.targets import GL, TARGETS, VULKAN, Target
-from wgshlb.glsl.templates import SHADERS_DIR
+from wgshlb.glsl.targets import GL, TARGETS, TRACE, VULKAN, Target
+from wgshlb.glsl.templates import SHADERS_DIR, TRACE_RAYS_TEMPLATE
 from wgshlb.language.library import parse_source
 from wgshlb.language.model import Shader
 from wgshlb.render.frame_data import LIGHTS_DTYPE
@@ -151,7 +151,11 @@ def contract_shader() -> Shader:
     return shader
 
 
-@pytest.fixture(scope="module", params=TARGETS.values(), ids=lambda target: target.name)
+RASTER_TARGETS = [t for t in TARGETS.values() if t.stage == "fragment"]
+RASTER_RESOURCES = [r for r in bindings.RESOURCES if r not in bindings.TRACE_RESOURCES]
+
+
+@pytest.fixture(scope="module", params=RASTER_TARGETS, ids=lambda target: target.name)
 def stages(request: pytest.FixtureRequest) -> tuple[Target, Interface, Interface, str]:
     target: Target = request.param
     fragment = spirv_disassembly(assemble_fragment(contract_shader(), target).glsl, "frag",
@@ -171,7 +175,7 @@ def test_blocks_are_at_the_contract_bindings(stages: tuple[Target, Interface, In
                                              ) -> None:
     target, fragment, vertex, _ = stages
     in_fragment = {"Camera", "Lights", "MaterialBlock"}
-    for resource in bindings.RESOURCES:
+    for resource in RASTER_RESOURCES:
         for stage, present in ((fragment, resource.block in in_fragment),
                                (vertex, resource.block != "MaterialBlock")):
             if not present:
@@ -183,7 +187,23 @@ def test_blocks_are_at_the_contract_bindings(stages: tuple[Target, Interface, In
 
 def test_gl_bindings_are_numbered_per_kind() -> None:
     # OpenGL counts uniform-block and storage-buffer binding points separately.
-    assert [bindings.flattened_binding(r.block) for r in bindings.RESOURCES] == [0, 1, 2, 0]
+    assert [bindings.flattened_binding(r.block) for r in RASTER_RESOURCES] == [0, 1, 2, 0]
+
+
+def test_the_ray_tracers_kernels_declare_the_contracts_bindings() -> None:
+    """Both trace kernels (glslang's SPIR-V of them), every buffer of the trace group and
+    the frame group at its contract binding; the shading kernel's material group too."""
+    shading = Interface(spirv_disassembly(assemble_fragment(contract_shader(), TRACE).glsl,
+                                          "comp", TRACE))
+    rays = Interface(spirv_disassembly(TRACE.expand(TRACE_RAYS_TEMPLATE), "comp", TRACE))
+    for kernel, blocks in ((shading, [*bindings.TRACE_RESOURCES,
+                                      *(bindings.resource(b) for b in
+                                        ("Camera", "Lights", "MaterialBlock"))]),
+                           (rays, [r for r in bindings.TRACE_RESOURCES if r.block != "Dispatch"])):
+        for resource in blocks:
+            decorations = kernel.decorations(kernel.block_variable(resource.block))
+            assert (decorations.get("DescriptorSet"), decorations.get("Binding")) == \
+                (resource.group, resource.binding), resource
 
 
 def test_light_array_holds_max_lights(stages: tuple[Target, Interface, Interface, str]) -> None:

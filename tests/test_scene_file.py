@@ -45,6 +45,16 @@ def test_save_scene_writes_what_load_scene_reads(tmp_path: Path) -> None:
     assert build_scene(again).materials["red"]["Shine"].item() == 12.5
 
 
+def test_a_materials_trace_reflectivity_is_a_renderer_setting(tmp_path: Path) -> None:
+    path = write_scene(tmp_path, MATERIAL + "trace = { reflectivity = 0.25 }\n\n" + ACTOR)
+    file = load_scene(path)
+    assert file.scene.materials["red"].reflectivity == 0.25
+    assert "trace" not in file.scene.materials["red"].values  # not a shader property
+    build_scene(file)  # Phong has no property `trace`: no error
+    again = parse_scene(SourceFile("again.toml", scene_to_toml(file.scene)))
+    assert not again.diagnostics and again.scene == file.scene
+
+
 def write_scene(tmp_path: Path, text: str) -> Path:
     path = tmp_path / "scene.toml"
     path.write_text(HEADER.format(shaders=ROOT / "assets/shaders") + text)
@@ -68,6 +78,9 @@ BAD_SCENES = [
     ('[[lights]]\ntype = "laser"\n\n' + MATERIAL + ACTOR, 7, "expected one of directional"),
     (MATERIAL + ACTOR + "visible = 1\n", 13, "true or false"),
     (MATERIAL + ACTOR + "= broken\n", 13, "invalid TOML"),
+    (MATERIAL + "trace = { reflectivity = 1.5 }\n\n" + ACTOR, 10, "within 0..1, got 1.5"),
+    (MATERIAL + "trace = 0.5\n\n" + ACTOR, 10, "materials.red.trace: expected a table"),
+    (MATERIAL + "trace = { shine = 0.5 }\n\n" + ACTOR, 10, "unknown key (trace takes"),
 ]
 
 

@@ -79,7 +79,8 @@ def test_glsl_command_output_compiles_for_the_target(glslang: str, target: str, 
                                                      name: str) -> None:
     result = wgshlb("glsl", str(path), "--shader", name, "--target", target)
     assert result.returncode == 0, result.stderr
-    assert glslang_errors(glslang, result.stdout, "frag", TARGETS[target]) == ""
+    stage = {"fragment": "frag", "compute": "comp"}[TARGETS[target].stage]
+    assert glslang_errors(glslang, result.stdout, stage, TARGETS[target]) == ""
 
 
 @pytest.mark.parametrize("target", TARGETS.values(), ids=lambda target: target.name)

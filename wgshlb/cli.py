@@ -21,7 +21,7 @@ from wgshlb.glsl.assemble import AssembledShader, assemble_fragment
 from wgshlb.glsl.compile import CompilerUnavailable, IsolatedCompiler
 from wgshlb.glsl.glslang_check import GlslangUnavailable, glslang_diagnostics
 from wgshlb.glsl.proven import ProvenShaders
-from wgshlb.glsl.targets import DEFAULT_TARGET, TARGETS, VULKAN, Target
+from wgshlb.glsl.targets import DEFAULT_TARGET, TARGETS, TRACE, VULKAN, Target
 from wgshlb.gpu.device import NoAdapterError
 from wgshlb.gpu.gl import GlUnavailable
 from wgshlb.language.cache import default_cache
@@ -32,6 +32,7 @@ from wgshlb.render.gl_renderer import GL_LAYOUTS, GlBackendError, GlRenderer
 from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
 from wgshlb.render.renderer import BINDINGS, FrameStats, Renderer
+from wgshlb.scene.model import Scene
 from wgshlb.session import Session
 from wgshlb.texture.texture import default_problems
 
@@ -76,7 +77,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     for shader in library.shaders.values():  # the default images: readable, not too large
         diagnostics += default_problems(shader)
     stages = _assembled(list(library.shaders.values()), target, diagnostics)
-    if stages and target is VULKAN:
+    if stages and target.dialect is VULKAN.dialect:  # vulkan, trace: naga through wgpu
         with IsolatedCompiler() as compiler:
             for assembled in stages:
                 diagnostics += compiler.compile(assembled)
@@ -334,6 +335,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     width, height = args.size or session.scene.size
     # Scenes under --root are untrusted: every shader goes through the worker.
     proven = None if root is not None else ProvenShaders.default()
+    if args.raytrace:
+        return _render_traced(args, session, width, height)
     if args.backend == "gl":
         return _render_gl(args, session, width, height)
     with _early_compiler(session, proven, args.binding == "batched") as compiler, \
@@ -364,6 +367,50 @@ def _render_gl(args: argparse.Namespace, session: Session, width: int, height: i
                                     session.materials, width, height)
                    if args.check_nan else [])
     return _write_render(args, default_cache(), frame, timings, reports, width, height)
+
+
+def _render_traced(args: argparse.Namespace, session: Session, width: int,
+                   height: int) -> int:
+    """`render --raytrace`: the ray tracer (render/raytracer.py), every material's kernel
+    compiled in the worker first."""
+    from wgshlb.render.raytracer import RayTracer
+
+    if args.backend != "vulkan":
+        raise UsageError("--raytrace traces through wgpu: it takes no --backend gl")
+    if args.bounces < 0:
+        raise UsageError(f"--bounces must be at least 0, got {args.bounces}")
+    problems = [d for shader in {id(a.material.shader): a.material.shader
+                                 for a in session.actors if a.visible}.values()
+                for d in TRACE.check(shader)]
+    if problems:  # derivatives, discard, gl_FragCoord: at their lines
+        raise DiagnosticError(problems)
+    reflectivity = {id(session.materials[name]): spec.reflectivity
+                    for name, spec in session.scene.materials.items()
+                    if name in session.materials and spec.reflectivity}
+    with RayTracer(shadows=not args.no_shadows, bounces=args.bounces) as tracer:
+        def draw(scene: Scene, actors: list, w: int, h: int, msaa: int = 1) -> object:
+            return tracer.render(scene, actors, w, h, msaa, reflectivity)
+
+        frame = draw(session.scene, session.actors, width, height, args.msaa)
+        timings = _timed_frames(_Drawer(draw), session, width, height, args)
+        reports = (check_non_finite(_Drawer(draw), session.scene, session.actors,
+                                    session.materials, width, height)
+                   if args.check_nan else [])
+        traced = tracer.last_stats
+    if args.stats:
+        print("ray tracing:")
+        for name, value in (("rays", traced.rays), ("bounce rays", traced.bounce_rays),
+                            ("instances", traced.instances), ("triangles", traced.triangles),
+                            ("bvh nodes", traced.bvh_nodes)):
+            print(f"  {name:<20} {value}")
+    return _write_render(args, default_cache(), frame, timings, reports, width, height)
+
+
+class _Drawer:
+    """A render function as the object --frames and --check-nan draw with."""
+
+    def __init__(self, draw: Callable) -> None:
+        self.render = draw
 
 
 def _write_render(args: argparse.Namespace, cache: object, frame: object, timings: list,
@@ -504,6 +551,14 @@ def build_parser() -> argparse.ArgumentParser:
                              "the gl target's GLSL, blocks filled at the driver's offsets")
     render.add_argument("--gl-layout", choices=GL_LAYOUTS, default="std140",
                         help=GL_LAYOUT_HELP)
+    render.add_argument("--raytrace", action="store_true",
+                        help="ray-trace the scene (wgpu compute): the same materials, with "
+                             "shadows and reflections")
+    render.add_argument("--no-shadows", action="store_true",
+                        help="with --raytrace: cast no shadow rays")
+    render.add_argument("--bounces", type=int, default=1, metavar="N",
+                        help="with --raytrace: reflections of reflections, N deep (default "
+                             "1) for materials with trace = { reflectivity = R }")
     render.add_argument("--check-nan", action="store_true",
                         help="report materials whose output has NaN or Inf (exit 1 if any)")
     render.add_argument("--root", type=Path, metavar="DIR",

@@ -282,10 +282,11 @@ def _start(shader: Shader, target: Target, batched: bool = False) -> AssembledSh
 
 def assemble_fragment(shader: Shader, target: Target = DEFAULT_TARGET,
                       batched: bool = False) -> AssembledShader:
-    """The complete GLSL 450 fragment shader of `shader` for `target`; `batched` reads
+    """The complete GLSL 450 shader of `shader` for `target` (a fragment shader; for the
+    trace target the compute kernel shading one material's ray hits); `batched` reads
     its material from an array of records, indexed by the actor's record."""
     assembled = _start(shader, target, batched)
-    _template_runs(assembled, FRAGMENT_TEMPLATE, {
+    _template_runs(assembled, target.shading_template, {
         "material": _insert_material,
         "textures": _insert_textures,
         "methods": _insert_methods,

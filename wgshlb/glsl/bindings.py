@@ -21,6 +21,15 @@ MATERIAL_GROUP = 1  # one material's uniform block, then its textures
 MATERIAL_BINDING = 0
 ACTORS_GROUP = 2  # per-actor records, indexed by instance
 ACTORS_BINDING = 0
+# The ray tracer (the trace target, compute): the scene's buffers in TRACE_GROUP, in
+# place of the actors group, and the material a shading dispatch shades.
+TRACE_GROUP = 2
+DISPATCH_GROUP = 3
+# The trace group's buffers, by GLSL block name, in binding order (see TRACE_RESOURCES).
+TRACE_STORAGE = ("Nodes", "Triangles", "Vertices", "Instances", "Rays", "Hits", "Colors")
+TRACE_WRITTEN = ("Hits", "Colors")  # read-write: the kernels write them
+TRACE_WORKGROUP = 64  # invocations of a trace kernel's workgroup, one ray each
+TRACE_STACK = 48  # entries of a traversal stack: a BVH deeper than this is refused
 
 MAX_LIGHTS = 8  # the length of `lights.props`; only lights that are on are sent
 # WebGPU's default maxSampledTexturesPerShaderStage and maxSamplersPerShaderStage, and
@@ -63,7 +72,13 @@ RESOURCES = (
     Resource("Lights", "uniform", FRAME_GROUP, LIGHTS_BINDING),
     Resource("MaterialBlock", "uniform", MATERIAL_GROUP, MATERIAL_BINDING),
     Resource("Actors", "storage", ACTORS_GROUP, ACTORS_BINDING),
+    *(Resource(block, "storage", TRACE_GROUP, binding)
+      for binding, block in enumerate(TRACE_STORAGE)),
+    Resource("Trace", "uniform", TRACE_GROUP, len(TRACE_STORAGE)),
+    Resource("Dispatch", "uniform", DISPATCH_GROUP, 0),
 )
+TRACE_RESOURCES = tuple(r for r in RESOURCES if r.group in (TRACE_GROUP, DISPATCH_GROUP)
+                        and r.block != "Actors")
 
 
 def resource(block: str) -> Resource:

@@ -306,7 +306,9 @@ class IsolatedCompiler:
     def _send(self, worker: _Worker, request_id: int) -> None:
         """Give the idle, ready worker a request; its clock starts now."""
         self._running, self._running_since = request_id, time.monotonic()
-        line = json.dumps({"id": request_id, "fragment": self._pending[request_id].glsl})
+        assembled = self._pending[request_id]
+        line = json.dumps({"id": request_id, "fragment": assembled.glsl,
+                           "stage": assembled.target.stage})
         # A large shader does not fit the pipe: writing waits for the worker to read it
         # (it is idle, so it does), and submit and result must not wait meanwhile.
         self._changed.release()

@@ -3,7 +3,8 @@ some valid GLSL (gfx-rs/wgpu#4540), so user code is never compiled in the caller
 
 Protocol, one JSON object a line. The worker first says `{"ready": true}` once its device
 is up, or `{"fatal": TEXT}` (no adapter) and exits. Then for each request on stdin,
-`{"id": N, "fragment": GLSL}`, it writes one reply on stdout carrying the same id:
+`{"id": N, "fragment": GLSL}` (with `"stage": "compute"`: a compute kernel, the trace
+target's), it writes one reply on stdout carrying the same id:
 `{"id": N, "ok": true}` or `{"id": N, "stage": "module" | "pipeline", "error": TEXT}`.
 Requests are handled one at a time, in order; the worker exits at the end of stdin.
 The parent (`wgshlb.glsl.compile.IsolatedCompiler`) enforces the timeouts: a worker
@@ -49,6 +50,19 @@ def compile_fragment(device: wgpu.GPUDevice, vertex: wgpu.GPUShaderModule, glsl:
     return {"ok": True}
 
 
+def compile_compute(device: wgpu.GPUDevice, glsl: str) -> dict:
+    try:
+        module = device.create_shader_module(code=glsl, label="material_comp")
+    except wgpu.GPUValidationError as error:
+        return {"stage": "module", "error": str(error)}
+    try:
+        device.create_compute_pipeline(layout="auto",
+                                       compute={"module": module, "entry_point": "main"})
+    except wgpu.GPUValidationError as error:
+        return {"stage": "pipeline", "error": str(error)}
+    return {"ok": True}
+
+
 def _protocol_stream() -> TextIO:
     """The replies' own copy of stdout; fd 1 then points at stderr.
 
@@ -79,7 +93,10 @@ def main(compile_one: CompileFunction = compile_fragment) -> None:
     reply({"ready": True})
     for line in sys.stdin:
         request = json.loads(line)
-        reply({"id": request["id"], **compile_one(device, vertex, request["fragment"])})
+        answer = (compile_compute(device, request["fragment"])
+                  if request.get("stage") == "compute"
+                  else compile_one(device, vertex, request["fragment"]))
+        reply({"id": request["id"], **answer})
 
 
 if __name__ == "__main__":

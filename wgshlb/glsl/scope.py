@@ -8,12 +8,14 @@ import re
 from wgshlb.language.reserved import GLSL_KEYWORDS
 
 _IDENTIFIER = re.compile(r"[A-Za-z_]\w*|[{}()]")
-# Comments and preprocessor lines declare nothing.
+# Comments and other preprocessor lines declare nothing; a macro takes its name.
 _NOT_DECLARATIONS = re.compile(r"//[^\n]*|/\*.*?\*/|^\s*#[^\n]*", re.S | re.M)
+_MACRO = re.compile(r"^\s*#\s*define\s+([A-Za-z_]\w*)", re.M)
 
 
 def declared_names(glsl: str) -> frozenset[str]:
-    """Global names `glsl` declares: functions, globals, blocks and block members.
+    """Global names `glsl` declares: functions, globals, blocks and block members, and
+    macros (the ray tracer defines gPosition as one).
 
     naga puts the members of a uniform block in global scope even when the block has an
     instance name, so those are taken too; struct members and locals are not.
@@ -35,4 +37,5 @@ def declared_names(glsl: str) -> frozenset[str]:
             recent.append(token)
             if parens == 0 and (braces == 0 or (braces == 1 and in_uniform_block)):
                 names.add(token)
+    names.update(_MACRO.findall(glsl))
     return frozenset(names - GLSL_KEYWORDS)

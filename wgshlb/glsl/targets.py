@@ -19,15 +19,22 @@ breaks on GL, where Mesa's default `shared` layout is std430.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from types import MappingProxyType
 
 from wgshlb.diagnostics import Diagnostic, at
 from wgshlb.glsl import bindings
 from wgshlb.glsl.scope import declared_names
-from wgshlb.glsl.templates import FRAGMENT_TEMPLATE, MATERIAL_TEMPLATE, VERTEX_TEMPLATE, expand
+from wgshlb.glsl.templates import (
+    FRAGMENT_TEMPLATE,
+    MATERIAL_TEMPLATE,
+    TRACE_SHADE_TEMPLATE,
+    VERTEX_TEMPLATE,
+    expand,
+)
 from wgshlb.language.model import Property, Shader
 from wgshlb.language.reserved import reserved_reason
 from wgshlb.language.rules import LanguageRules
@@ -35,6 +42,8 @@ from wgshlb.layout.block import BlockLayout, layout_block
 from wgshlb.layout.storage import GLSL_STORAGE, NAGA_STORAGE, StoragePolicy
 
 BLOCK_RULES = "std140"  # of every uniform block in every target
+_WORD = re.compile(r"\b\w+\b")
+_COMMENT = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
 
 
 @dataclass(frozen=True)
@@ -121,6 +130,13 @@ class Target:
     storage: StoragePolicy
     max_block_size: int  # bytes of the material block every implementation takes
     block_limit: str  # who guarantees max_block_size, for the message
+    stage: str = "fragment"  # of the shader a material's GLSL is: "fragment" | "compute"
+    shading_template: str = FRAGMENT_TEMPLATE  # the template a material's GLSL starts from
+    # Whether light i reaches P along L (at distance d, 0: infinitely far) in lightVector:
+    # always in a rasterizer; a ray tracer casts a shadow ray.
+    light_reaches: str = "true"
+    # What method code may not use here: a GLSL word -> why (a named error at its line).
+    forbidden: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
 
     @cached_property
     def template_values(self) -> Mapping[str, str]:
@@ -138,6 +154,10 @@ class Target:
             "fragment_output_location": str(bindings.FRAGMENT_OUTPUT_LOCATION),
             "instance_index": self.dialect.instance_index,
             "instance_declarations": self.dialect.instance_declarations,
+            "light_reaches": self.light_reaches,
+            "trace_workgroup": str(bindings.TRACE_WORKGROUP),
+            "trace_stack": str(bindings.TRACE_STACK),
+            **{f"{r.block.lower()}_layout": layout(r.block) for r in bindings.TRACE_RESOURCES},
         })
 
     def expand(self, template: str) -> str:
@@ -152,7 +172,7 @@ class Target:
     def scope_text(self) -> str:
         """The template code that shares the fragment stage's global scope with the
         user's methods."""
-        return self.expand(FRAGMENT_TEMPLATE) + self.expand(MATERIAL_TEMPLATE)
+        return self.expand(self.shading_template) + self.expand(MATERIAL_TEMPLATE)
 
     @cached_property
     def language_rules(self) -> LanguageRules:
@@ -177,6 +197,15 @@ class Target:
             reason = reserved_reason(function.name, rules)
             if reason:
                 problems.append(at(source, function.name_offset, f"function name {reason}"))
+        for function in shader.functions:
+            # Comments blanked, offsets kept: a word in a comment is no use of it.
+            body = _COMMENT.sub(lambda m: " " * len(m[0]),
+                                source.text[function.body_offset:function.end])
+            for match in _WORD.finditer(body):
+                reason = self.forbidden.get(match[0])
+                if reason:
+                    problems.append(at(source, function.body_offset + match.start(),
+                                       f"'{match[0]}' {reason} (target {self.name})"))
         if len(shader.textures) > bindings.MAX_MATERIAL_TEXTURES:
             problems.append(at(source, shader.textures[bindings.MAX_MATERIAL_TEXTURES].name_offset,
                                f"'{shader.name}' has {len(shader.textures)} texture properties; "
@@ -208,5 +237,25 @@ GL = Target(
     block_limit="OpenGL 4.5 guarantees",
 )
 
-TARGETS: Mapping[str, Target] = MappingProxyType({t.name: t for t in (VULKAN, GL)})
+_NO_PIXEL = ("is not ray-traceable: a compute shader has no neighbouring pixels to take "
+             "derivatives from")
+TRACE = Target(
+    name="trace",
+    description="a compute shader shading ray hits through wgpu/naga (render --raytrace)",
+    dialect=VULKAN_GLSL,
+    storage=NAGA_STORAGE,
+    max_block_size=65536,
+    block_limit="WebGPU guarantees",
+    stage="compute",
+    shading_template=TRACE_SHADE_TEMPLATE,
+    light_reaches="wgshlb_unshadowed(P, L, d)",
+    forbidden=MappingProxyType({
+        **dict.fromkeys(("dFdx", "dFdy", "fwidth", "dFdxFine", "dFdyFine", "dFdxCoarse",
+                         "dFdyCoarse", "fwidthFine", "fwidthCoarse"), _NO_PIXEL),
+        "discard": "is not ray-traceable: a compute shader has no fragment to discard",
+        "gl_FragCoord": "is not ray-traceable: a ray's hit has no fragment coordinate",
+    }),
+)
+
+TARGETS: Mapping[str, Target] = MappingProxyType({t.name: t for t in (VULKAN, GL, TRACE)})
 DEFAULT_TARGET = VULKAN

@@ -20,6 +20,8 @@ FRAGMENT_TEMPLATE = "fragment.glsl"
 MATERIAL_TEMPLATE = "material_block.glsl"  # inserted into the fragment stage per shader
 MATERIAL_ARRAY_TEMPLATE = "material_array.glsl"  # the same, for batched materials
 VERTEX_TEMPLATE = "vertex.glsl"
+TRACE_RAYS_TEMPLATE = "trace_rays.glsl"  # the ray tracer's kernel: rays to hits
+TRACE_SHADE_TEMPLATE = "trace_shade.glsl"  # its per-material kernel: hits to colors
 
 _DIRECTIVE = re.compile(r"^//@(include|insert) (\w[\w.]*)\n", re.M)
 _PLACEHOLDER = re.compile(r"\$(\w+)")

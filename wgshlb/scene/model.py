@@ -44,6 +44,9 @@ class MaterialSpec:
 
     shader: str
     values: dict[str, float | list] = field(default_factory=dict)
+    # `trace = { reflectivity = R }`: how much of a ray-traced hit's color is its mirror
+    # image (0..1); a renderer setting, not a shader property. 0: no reflection.
+    reflectivity: float = 0.0
 
 
 @dataclass

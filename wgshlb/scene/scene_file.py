@@ -244,8 +244,28 @@ def _material(file: SceneFile, name: str, table: Any) -> MaterialSpec | None:
     read = _Reader(file.error, table, path)
     shader = read.string("shader")
     # The values are checked against the shader's properties once the library is loaded.
-    values = {k: v for k, v in table.items() if k != "shader"}
-    return None if shader is None else MaterialSpec(shader, values)
+    values = {k: v for k, v in table.items() if k not in ("shader", "trace")}
+    reflectivity = _trace_settings(file, path, table.get("trace", {}))
+    return None if shader is None else MaterialSpec(shader, values, reflectivity)
+
+
+def _trace_settings(file: SceneFile, path: KeyPath, table: Any) -> float:
+    """A material's `trace` table: its reflectivity, 0..1."""
+    where = (*path, "trace")
+    if not isinstance(table, dict):
+        file.error(where, f"{'.'.join(where)}: expected a table, e.g. trace = "
+                          "{ reflectivity = 0.5 }")
+        return 0.0
+    unknown = sorted(set(table) - {"reflectivity"})
+    if unknown:
+        file.error((*where, unknown[0]), f"{'.'.join(where)}.{unknown[0]}: unknown key "
+                                         f"(trace takes reflectivity)")
+    value = _Reader(file.error, table, where).number("reflectivity", 0.0)
+    if not 0.0 <= value <= 1.0:
+        file.error((*where, "reflectivity"), f"{'.'.join(where)}.reflectivity: must be "
+                                             f"within 0..1, got {value:g}")
+        return 0.0
+    return value
 
 
 def _actor(file: SceneFile, table: dict, index: int, materials: dict) -> Actor:
@@ -357,7 +377,9 @@ def scene_to_toml(scene: Scene) -> str:
                    for k, v in asdict(scene.camera).items()},
         "lights": [{k: list(v) if isinstance(v, tuple) else v for k, v in asdict(light).items()}
                    for light in scene.lights],
-        "materials": {name: {"shader": spec.shader, **spec.values}
+        "materials": {name: {"shader": spec.shader, **spec.values,
+                             **({"trace": {"reflectivity": spec.reflectivity}}
+                                if spec.reflectivity else {})}
                       for name, spec in scene.materials.items()},
         "actors": [
             {k: list(v) if isinstance(v, tuple) else v

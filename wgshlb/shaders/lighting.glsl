@@ -13,14 +13,15 @@ vec3 shadingNormal(vec3 V) {
     return dot(N, V) > 0.0 ? -N : N;
 }
 
-// The unit vector L from P towards light i and the distance d to it. False when the
-// light cannot reach P: out of range, outside a spot's cone, or P at the light itself.
+// The unit vector L from P towards light i and the distance d to it (0 for a directional
+// light). False when the light cannot reach P: out of range, outside a spot's cone, P at
+// the light itself, or (in the ray tracer) an occluder in between: the shadow ray.
 bool lightVector(int i, vec3 P, out vec3 L, out float d) {
     Light light = lights.props[i];
     d = 0.0;
     if (light.type == 0) {
         L = -light.direction;
-        return true;
+        return $light_reaches;
     }
     L = light.position - P;
     d = length(L);
@@ -32,9 +33,9 @@ bool lightVector(int i, vec3 P, out vec3 L, out float d) {
         // Lit inside the cone: the angle between the spot direction and -L is at most
         // half the aperture (Ds meant this; its code converts to radians twice).
         float halfAngle = radians(clamp(light.angle, 1.0, 179.0)) * 0.5;
-        return dot(light.direction, -L) >= cos(halfAngle);
+        return dot(light.direction, -L) >= cos(halfAngle) && $light_reaches;
     }
-    return true;
+    return $light_reaches;
 }
 
 // The color of light i arriving at distance d, with its falloff.
