@@ -338,9 +338,8 @@ def kernel_dispatch(tracer: RayTracer, rays: np.ndarray
         data=np.ascontiguousarray(rays, np.float32).tobytes(), usage=storage)
     hits_buffer = device.create_buffer(size=max(32 * count, 32), usage=storage)
     colors_buffer = device.create_buffer(size=max(16 * count, 16), usage=storage)
-    params = device.create_buffer_with_data(
-        data=np.array([count, frame.root, 0, 0], np.uint32).tobytes()
-        + np.zeros(4, np.float32).tobytes(), usage=UNIFORM_USAGE)
+    params = device.create_buffer_with_data(data=frame.parameters(count, 0, False),
+                                            usage=UNIFORM_USAGE)
     group = device.create_bind_group(layout=tracer._trace_layout, entries=[
         *({"binding": index, "resource": {"buffer": buffer}} for index, buffer in
           enumerate([*frame.buffers, rays_buffer, hits_buffer, colors_buffer])),

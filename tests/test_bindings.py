@@ -199,7 +199,8 @@ def test_the_ray_tracers_kernels_declare_the_contracts_bindings() -> None:
     for kernel, blocks in ((shading, [*bindings.TRACE_RESOURCES,
                                       *(bindings.resource(b) for b in
                                         ("Camera", "Lights", "MaterialBlock"))]),
-                           (rays, [r for r in bindings.TRACE_RESOURCES if r.block != "Dispatch"])):
+                           (rays, [r for r in bindings.TRACE_RESOURCES
+                                   if r.group != bindings.DISPATCH_GROUP])):
         for resource in blocks:
             decorations = kernel.decorations(kernel.block_variable(resource.block))
             assert (decorations.get("DescriptorSet"), decorations.get("Binding")) == \

@@ -22,7 +22,7 @@ MATERIAL_BINDING = 0
 ACTORS_GROUP = 2  # per-actor records, indexed by instance
 ACTORS_BINDING = 0
 # The ray tracer (the trace target, compute): the scene's buffers in TRACE_GROUP, in
-# place of the actors group, and the material a shading dispatch shades.
+# place of the actors group, and in DISPATCH_GROUP what a shading dispatch shades.
 TRACE_GROUP = 2
 DISPATCH_GROUP = 3
 # The trace group's buffers, by GLSL block name, in binding order (see TRACE_RESOURCES).
@@ -76,6 +76,7 @@ RESOURCES = (
       for binding, block in enumerate(TRACE_STORAGE)),
     Resource("Trace", "uniform", TRACE_GROUP, len(TRACE_STORAGE)),
     Resource("Dispatch", "uniform", DISPATCH_GROUP, 0),
+    Resource("Shaded", "storage", DISPATCH_GROUP, 1),
 )
 TRACE_RESOURCES = tuple(r for r in RESOURCES if r.group in (TRACE_GROUP, DISPATCH_GROUP)
                         and r.block != "Actors")

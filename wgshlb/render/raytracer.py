@@ -68,7 +68,8 @@ class _SceneBuffers:
     """The meshes' bottom levels, concatenated: nodes, triangles and vertices."""
 
     nodes: np.ndarray  # (N, 8) float32, w columns holding uint bits
-    triangles: np.ndarray  # (T, 4) uint32
+    triangles: np.ndarray  # (T, 3) uint32: each triangle's corners, indices into vertices
+    packed: np.ndarray  # (T, 12) float32: the corners' positions, their indices in w
     vertices: np.ndarray  # (2V, 4) float32
     roots: dict[str, int]  # mesh key -> its root node
     lower: dict[str, np.ndarray]  # mesh key -> its root box
@@ -94,17 +95,21 @@ def _mesh_buffers(meshes: Mapping[str, MeshData]) -> _SceneBuffers:
     for key, mesh in meshes.items():
         bvh = mesh_bvh(mesh)
         nodes.append(_nodes(bvh, node_count, triangle_count))
-        corners = mesh.indices.reshape(-1, 3)[bvh.order].astype(np.uint32) + vertex_count
-        triangles.append(np.concatenate([corners, np.zeros((len(corners), 1), np.uint32)], 1))
+        triangles.append(mesh.indices.reshape(-1, 3)[bvh.order].astype(np.uint32)
+                         + vertex_count)
         packed = np.zeros((mesh.vertex_count, 2, 4), np.float32)
         packed[:, 0, :3], packed[:, 0, 3] = mesh.positions, mesh.texcoords[:, 0]
         packed[:, 1, :3], packed[:, 1, 3] = mesh.normals, mesh.texcoords[:, 1]
         vertices.append(packed.reshape(-1, 4))
         roots[key], lower[key], upper[key] = node_count, bvh.lower[0], bvh.upper[0]
         node_count += len(bvh.count)
-        triangle_count += len(corners)
+        triangle_count += len(triangles[-1])
         vertex_count += mesh.vertex_count
-    return _SceneBuffers(np.concatenate(nodes), np.concatenate(triangles),
+    corners, points = np.concatenate(triangles), np.concatenate(vertices).reshape(-1, 2, 4)
+    packed = np.zeros((len(corners), 3, 4), np.float32)
+    packed[..., :3] = points[corners, 0, :3]
+    packed.view(np.uint32)[..., 3] = corners
+    return _SceneBuffers(np.concatenate(nodes), corners, packed.reshape(-1, 12),
                          np.concatenate(vertices), roots, lower, upper)
 
 
@@ -154,10 +159,32 @@ class _Frame:
     materials: list[Material]
     buffers: list  # nodes, triangles, vertices, instances (the trace group's first four)
     root: int  # the top level's root node
-    groups: list  # each slot's Dispatch bind group
     node_count: int
     build_seconds: float
-    pixel: tuple[float, float] = (0.0, 0.0)  # pixel_steps of the camera rays
+    # The camera's rays: the image, the projection, the background.
+    width: int = 1
+    height: int = 1
+    samples: int = 1
+    projection: np.ndarray = field(default_factory=lambda: np.identity(4))
+    near_far: tuple[float, float] = (0.0, 0.0)
+    background: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def camera_rays(self) -> int:
+        return self.width * self.height * self.samples
+
+    def parameters(self, rays: int, shadows: int, camera: bool) -> bytes:
+        """The Trace block (trace_scene.glsl) for a pass of `rays` rays."""
+        lens = (*self.near_far, 1 / self.projection[0, 0], 1 / self.projection[1, 1])
+        offsets = np.zeros((4, 4), np.float32)
+        offsets[:self.samples, :2] = SAMPLE_OFFSETS[self.samples]
+        return b"".join([
+            np.array([rays, self.root, shadows, int(camera)], np.uint32).tobytes(),
+            np.array([self.width, self.height, self.samples, 0], np.uint32).tobytes(),
+            np.array([*pixel_steps(self.projection, self.width, self.height), 0, 0],
+                     np.float32).tobytes(),
+            np.array(lens, np.float32).tobytes(),
+            np.array(self.background, np.float32).tobytes(), offsets.tobytes()])
 
 
 @dataclass
@@ -190,12 +217,15 @@ class RayTracer:
             *({"binding": r.binding, "visibility": _COMPUTE,
                "buffer": {"type": "storage" if r.block in bindings.TRACE_WRITTEN
                           else "read-only-storage"}}
-              for r in bindings.TRACE_RESOURCES if r.kind == "storage"),
+              for r in bindings.TRACE_RESOURCES
+              if r.kind == "storage" and r.group == bindings.TRACE_GROUP),
             {"binding": bindings.resource("Trace").binding, "visibility": _COMPUTE,
              "buffer": {"type": "uniform"}}])
         self._dispatch_layout = self.device.create_bind_group_layout(entries=[
             {"binding": bindings.resource("Dispatch").binding, "visibility": _COMPUTE,
-             "buffer": {"type": "uniform"}}])
+             "buffer": {"type": "uniform"}},
+            {"binding": bindings.resource("Shaded").binding, "visibility": _COMPUTE,
+             "buffer": {"type": "read-only-storage"}}])
         self._empty_layout = self.device.create_bind_group_layout(entries=[])
         self._material_layouts: dict[int, wgpu.GPUBindGroupLayout] = {}
         self._textures = TextureCache(self.device)
@@ -210,9 +240,14 @@ class RayTracer:
         self._rays_kernel = self._pipeline(
             TRACE.expand(TRACE_RAYS_TEMPLATE),
             [self._frame_layout, self._empty_layout, self._trace_layout])
-        self._meshes: tuple[tuple[str, ...], _SceneBuffers] | None = None
+        self._meshes: tuple[dict[str, MeshData], _SceneBuffers] | None = None
+        # The meshes' arrays on the GPU: (whose, nodes with room for the top level,
+        # triangles, vertices).
+        self._mesh_gpu: tuple[_SceneBuffers, wgpu.GPUBuffer, wgpu.GPUBuffer,
+                              wgpu.GPUBuffer] | None = None
         self.last_stats = TraceStats()
         self.last_frame: _Frame | None = None
+        self._buffers: dict[str, wgpu.GPUBuffer] = {}  # see _scratch
 
     def close(self) -> None:
         if self._compiler is not None and self._own_compiler:
@@ -221,6 +256,8 @@ class RayTracer:
         self._materials.clear()
         self._textures.clear()
         self._kernels.clear()
+        self._buffers.clear()
+        self._meshes = self._mesh_gpu = None
 
     def __enter__(self) -> RayTracer:
         return self
@@ -262,11 +299,14 @@ class RayTracer:
         return kernel
 
     def _scene_meshes(self, drawn: list[RenderActor]) -> _SceneBuffers:
+        """The meshes' concatenated arrays, made again when the set of meshes changes (by
+        key and object: the cache holds the meshes, so an id is never reused under it)."""
         meshes = {a.mesh_key: a.mesh for a in drawn}
-        keys = tuple(meshes)
-        if self._meshes is None or self._meshes[0] != keys:
-            self._meshes = keys, _mesh_buffers(meshes)
-        return self._meshes[1]
+        kept = self._meshes
+        if kept is None or list(kept[0]) != list(meshes) or any(
+                kept[0][key] is not mesh for key, mesh in meshes.items()):
+            self._meshes = kept = meshes, _mesh_buffers(meshes)
+        return kept[1]
 
     def _storage(self, data: np.ndarray) -> wgpu.GPUBuffer:
         raw = np.ascontiguousarray(data).tobytes() or bytes(16)
@@ -287,16 +327,20 @@ class RayTracer:
         projection = projection_matrix(camera, width / height)
         drawn = [a for a in actors if a.visible]
         stats.actors_hidden = len(actors) - len(drawn)
-        rays = camera_rays(scene, projection, width, height, msaa)
-        background = np.asarray(scene.background, np.float32)
-        colors = np.broadcast_to(background, (len(rays), 4)).copy()
         self.device.queue.write_buffer(self._camera, 0,
                                        camera_record(camera, view, projection).tobytes())
         self.device.queue.write_buffer(self._lights, 0, lights_record(scene, view).tobytes())
         if drawn:
-            colors = self._trace_frame(scene, drawn, view, rays, colors, reflectivity,
-                                       pixel_steps(projection, width, height), stats, trace)
-        image = colors.reshape(height, width, msaa, 4).mean(axis=2, dtype=np.float64)
+            frame = self._prepare(drawn, view)
+            frame.width, frame.height, frame.samples = width, height, msaa
+            frame.projection, frame.near_far = projection, (camera.near, camera.far)
+            frame.background = scene.background
+            colors = self._trace_frame(scene, frame, reflectivity, stats, trace)
+        else:
+            colors = np.broadcast_to(np.asarray(scene.background, np.float32),
+                                     (width * height * msaa, 4))
+        image = colors.reshape(height, width, 4) if msaa == 1 else \
+            colors.reshape(height, width, msaa, 4).mean(axis=2, dtype=np.float64)
         stats.actors_drawn = len(drawn)
         stats.lights_sent = len(lights_sent(scene))
         trace.times["total"] = time.perf_counter() - start
@@ -344,18 +388,23 @@ class RayTracer:
         return records, _nodes(top, len(meshes.nodes), 0), materials
 
     def _prepare(self, drawn: list[RenderActor], view: np.ndarray) -> _Frame:
+        """The frame's scene on the GPU. The meshes' arrays are uploaded when they change;
+        the top level (its nodes after the meshes', and the instances) every frame."""
         built = time.perf_counter()
         meshes = self._scene_meshes(drawn)
         instances, top_nodes, materials = self._instances(drawn, view, meshes)
-        nodes = np.concatenate([meshes.nodes, top_nodes])
-        buffers = [self._storage(a) for a in (nodes, meshes.triangles, meshes.vertices,
-                                             instances)]
-        groups = [self.device.create_bind_group(layout=self._dispatch_layout, entries=[{
-            "binding": 0, "resource": {"buffer": self.device.create_buffer_with_data(
-                data=np.array([slot, 0, 0, 0], np.uint32).tobytes(), usage=UNIFORM_USAGE)}}])
-            for slot in range(len(materials))]
-        return _Frame(meshes, instances, materials, buffers, len(meshes.nodes), groups,
-                      len(nodes), time.perf_counter() - built)
+        gpu = self._mesh_gpu
+        blas = len(meshes.nodes)
+        if gpu is None or gpu[0] is not meshes or gpu[1].size < 32 * (blas + len(top_nodes)):
+            nodes = self.device.create_buffer(size=32 * (blas + 2 * len(top_nodes) + 1),
+                                              usage=_STORAGE)  # room for more actors
+            self.device.queue.write_buffer(nodes, 0, meshes.nodes.tobytes())
+            gpu = self._mesh_gpu = (meshes, nodes, self._storage(meshes.packed),
+                                    self._storage(meshes.vertices))
+        self.device.queue.write_buffer(gpu[1], 32 * blas, top_nodes.tobytes())
+        buffers = [gpu[1], gpu[2], gpu[3], self._storage(instances)]
+        return _Frame(meshes, instances, materials, buffers, blas, blas + len(top_nodes),
+                      time.perf_counter() - built)
 
     def trace_rays(self, scene: Scene, actors: list[RenderActor],
                    rays: np.ndarray) -> np.ndarray:
@@ -367,57 +416,74 @@ class RayTracer:
                          for v in (camera.position, camera.target, camera.up)))
         frame = self._prepare([a for a in actors if a.visible], view)
         self.last_frame = frame
-        hits, _ = self._pass(np.ascontiguousarray(rays, np.float32),
-                             np.zeros((len(rays), 4)), frame, [], FrameStats())
+        hits, _ = self._pass(np.ascontiguousarray(rays, np.float32), frame, [], FrameStats(),
+                             read_hits=True)
         return hits[:, [0, 1, 2, 4, 5, 6]].astype(np.float64)
 
-    def _trace_frame(self, scene: Scene, drawn: list[RenderActor], view: np.ndarray,
-                     rays: np.ndarray, colors: np.ndarray, reflectivity: Mapping[int, float],
-                     pixel: tuple[float, float], stats: FrameStats,
-                     trace: TraceStats) -> np.ndarray:
-        frame = self._prepare(drawn, view)
-        frame.pixel = pixel
+    def _trace_frame(self, scene: Scene, frame: _Frame, reflectivity: Mapping[int, float],
+                     stats: FrameStats, trace: TraceStats) -> np.ndarray:
+        """Each camera ray's color, its reflections (bounces) blended in."""
         instances, materials = frame.instances, frame.materials
         trace.instances, trace.triangles = len(instances), len(frame.meshes.triangles)
         trace.bvh_nodes = frame.node_count
         trace.times["build"] = frame.build_seconds
-        weights = np.ones(len(rays), np.float64)
-        result = np.zeros((len(rays), 4), np.float64)
-        pending, active = rays, np.arange(len(rays))
         slot_reflect = np.array([reflectivity.get(id(m), 0.0) for m in materials])
+        reflects = self.bounces > 0 and bool((slot_reflect > 0).any())
+        # A ray's color: sum over its bounces k of W_k (1 - R_k) c_k, with R_k the
+        # reflectivity of what the k-th ray hit (0 at the last bounce, and for a miss),
+        # c_k its shaded color and W_k the product of the R before it.
+        rays: np.ndarray | None = None  # the camera's, made on the GPU
+        active = np.arange(frame.camera_rays)  # the ray each pending one continues
+        weights = np.ones(frame.camera_rays)
+        result = np.zeros((frame.camera_rays, 4))
         gpu = 0.0
-        for bounce in range(self.bounces + 1):
+        for bounce in range(self.bounces + 1 if reflects else 1):
+            more = bounce < self.bounces and reflects
             began = time.perf_counter()
-            hits, shaded = self._pass(pending, colors[active], frame, materials, stats)
+            hits, colors = self._pass(rays, frame, materials, stats, read_hits=more)
             gpu += time.perf_counter() - began
-            trace.rays += len(pending)
-            hit = hits[:, 6] == 1
-            slots = instances["info"][np.where(hit, hits[:, 4], 0).astype(np.intp), 1]
-            mirror = np.where(hit, slot_reflect[slots], 0.0)
-            if bounce == self.bounces or not (mirror > 0).any():
-                result[active] += weights[active, None] * shaded
+            trace.rays += len(colors)
+            if not reflects:
+                result = colors  # one pass: nothing to blend
                 break
-            result[active] += (weights[active] * (1 - mirror))[:, None] * shaded
+            mirror = np.zeros(len(colors))
+            if more:
+                hit = hits[:, 6] == 1
+                slots = instances["info"][np.where(hit, hits[:, 4], 0).astype(np.intp), 1]
+                mirror = np.where(hit, slot_reflect[slots], 0.0)
+            result[active] += (weights * (1 - mirror))[:, None] * colors
             again = np.flatnonzero(mirror > 0)
-            weights[active[again]] *= mirror[again]
-            pending = self._reflected(pending[again], hits[again], instances, frame.meshes)
-            active = active[again]
-            trace.bounce_rays += len(pending)
+            if not len(again):
+                break
+            incoming = rays if rays is not None else camera_rays(
+                scene, frame.projection, frame.width, frame.height, frame.samples)
+            rays = self._reflected(incoming[again], hits[again], instances, frame.meshes)
+            active, weights = active[again], weights[again] * mirror[again]
+            trace.bounce_rays += len(rays)
         trace.times["gpu"] = gpu
         return result.astype(np.float32)
 
-    def _pass(self, rays: np.ndarray, background: np.ndarray, frame: _Frame,
-              materials: list[Material], stats: FrameStats) -> tuple[np.ndarray, np.ndarray]:
-        """Trace `rays`, shade their hits with each material's kernel; (hits, colors)
-        read back, a miss keeping its `background` color."""
-        count = len(rays)
-        rays_buffer = self._storage(rays)
-        hits_buffer = self.device.create_buffer(size=max(32 * count, 32), usage=_STORAGE)
-        colors_buffer = self._storage(np.ascontiguousarray(background, np.float32))
-        params = self.device.create_buffer_with_data(
-            data=np.array([count, frame.root, int(self.shadows), 0], np.uint32).tobytes()
-        + np.array([*frame.pixel, 0.0, 0.0], np.float32).tobytes(),
-            usage=UNIFORM_USAGE)
+    def _scratch(self, name: str, size: int) -> wgpu.GPUBuffer:
+        """A storage buffer of at least `size` bytes kept between passes (wgpu clears each
+        new buffer: making them anew every pass cost more than the tracing)."""
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.size < size:
+            buffer = self._buffers[name] = self.device.create_buffer(
+                size=max(size, 64), usage=_STORAGE)
+        return buffer
+
+    def _pass(self, rays: np.ndarray | None, frame: _Frame, materials: list[Material],
+              stats: FrameStats, read_hits: bool) -> tuple[np.ndarray | None, np.ndarray]:
+        """Trace rays, shade their hits with each material's kernel: the camera's
+        (`rays` None: made on the GPU) or `rays`. (hits if asked for, colors) read back."""
+        count = frame.camera_rays if rays is None else len(rays)
+        rays_buffer = self._scratch("rays", 48 * (1 if rays is None else count))
+        if rays is not None and count:
+            self.device.queue.write_buffer(rays_buffer, 0, np.ascontiguousarray(rays).tobytes())
+        hits_buffer = self._scratch("hits", 32 * count)
+        colors_buffer = self._scratch("colors", 16 * count)
+        params = self.device.create_buffer_with_data(data=frame.parameters(
+            count, int(self.shadows), rays is None), usage=UNIFORM_USAGE)
         group = self.device.create_bind_group(layout=self._trace_layout, entries=[
             *({"binding": index, "resource": {"buffer": buffer}} for index, buffer in
               enumerate([*frame.buffers, rays_buffer, hits_buffer, colors_buffer])),
@@ -433,20 +499,52 @@ class RayTracer:
         compute.set_bind_group(1, self._empty_group)
         compute.set_bind_group(2, group)
         compute.dispatch_workgroups(workgroups)
+        compute.end()
+        self.device.queue.submit([encoder.finish()])
+        words = np.frombuffer(self.device.queue.read_buffer(hits_buffer, 0, 32 * count),
+                              np.uint32).reshape(count, 8)
+        if materials:
+            self._shade(words, materials, group, stats)
+        hits = None
+        if read_hits:
+            hits = words.view(np.float32).copy()
+            hits[:, 4:8] = words[:, 4:8].astype(np.float32)
+        shaded = np.frombuffer(self.device.queue.read_buffer(colors_buffer, 0, 16 * count),
+                               np.float32)
+        return hits, shaded.reshape(count, 4)
+
+    def _shade(self, words: np.ndarray, materials: list[Material], group: wgpu.GPUBindGroup,
+               stats: FrameStats) -> None:
+        """One dispatch per material over its own hits only (sorted by slot here): a
+        dispatch over every ray, most of them another material's, cost more than the
+        shading."""
+        hit = words[:, 6] == 1
+        slots = np.where(hit, words[:, 7], len(materials)).astype(np.intp)
+        order = np.argsort(slots, kind="stable").astype(np.uint32)
+        counts = np.bincount(slots, minlength=len(materials) + 1)[:len(materials)]
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        shaded = self._scratch("shaded", 4 * len(order))
+        self.device.queue.write_buffer(shaded, 0, order.tobytes())
+        encoder = self.device.create_command_encoder()
+        compute = encoder.begin_compute_pass()
         for slot, material in enumerate(materials):
+            if not counts[slot]:
+                continue
+            dispatch = self.device.create_bind_group(layout=self._dispatch_layout, entries=[
+                {"binding": bindings.resource("Dispatch").binding, "resource": {
+                    "buffer": self.device.create_buffer_with_data(data=np.array(
+                        [slot, starts[slot], counts[slot], 0], np.uint32).tobytes(),
+                        usage=UNIFORM_USAGE)}},
+                {"binding": bindings.resource("Shaded").binding,
+                 "resource": {"buffer": shaded}}])
             compute.set_pipeline(self._shading_kernel(material))
             compute.set_bind_group(0, self._frame_group)
             compute.set_bind_group(1, self._materials.binding(material, stats).bind_group)
             compute.set_bind_group(2, group)
-            compute.set_bind_group(3, frame.groups[slot])
-            compute.dispatch_workgroups(workgroups)
+            compute.set_bind_group(3, dispatch)
+            compute.dispatch_workgroups(-(-int(counts[slot]) // bindings.TRACE_WORKGROUP))
         compute.end()
         self.device.queue.submit([encoder.finish()])
-        hits = np.frombuffer(self.device.queue.read_buffer(hits_buffer), np.float32)
-        hits = hits[:count * 8].reshape(count, 8).copy()
-        hits[:, 4:8] = hits[:, 4:8].view(np.uint32).astype(np.float32)
-        shaded = np.frombuffer(self.device.queue.read_buffer(colors_buffer), np.float32)
-        return hits, shaded[:count * 4].reshape(count, 4).astype(np.float64)
 
     @staticmethod
     def _reflected(rays: np.ndarray, hits: np.ndarray, instances: np.ndarray,
@@ -455,7 +553,7 @@ class RayTracer:
         reflected about the interpolated normal turned to face the ray."""
         t, u, v = hits[:, 0], hits[:, 1], hits[:, 2]
         records = instances[hits[:, 4].astype(np.intp)]
-        corners = meshes.triangles[hits[:, 5].astype(np.intp), :3].astype(np.intp)
+        corners = meshes.triangles[hits[:, 5].astype(np.intp)].astype(np.intp)
         vertex = meshes.vertices.reshape(-1, 2, 4)
         weights = np.stack([1 - u - v, u, v], axis=1)[..., None]
         normal = (vertex[corners, 1, :3] * weights).sum(axis=1)

@@ -1,7 +1,7 @@
 #version 450
-// The ray tracer's first kernel: each invocation traces one ray of `rays` and writes
-// where it hit (or that it did not) to `hits`. Rays come from the CPU: the camera's
-// primary rays, then each bounce's reflected ones.
+// The ray tracer's first kernel: each invocation traces one ray and writes where it hit
+// (or that it did not) to `hits`, and a miss's color. The camera's rays are made here;
+// each bounce's reflected ones come from the CPU.
 //@include frame_blocks.glsl
 //@include trace_scene.glsl
 
@@ -11,12 +11,17 @@ void main() {
     if (index >= counts.x) {
         return;
     }
-    Ray ray = rays[index];
+    Ray ray = wgshlb_ray(index);
     vec3 tuv;
     uint instance;
     uint triangle;
     bool hit = ray.directionMax.w > ray.originMin.w && wgshlb_traceScene(
         ray.originMin.xyz, ray.directionMax.xyz, ray.originMin.w, ray.directionMax.w, false,
         tuv, instance, triangle);
-    hits[index] = Hit(vec4(tuv, 0.0), uvec4(instance, triangle, hit ? 1u : 0u, 0u));
+    // w: the material slot of what it hit, by which the CPU sorts the hits to shade.
+    hits[index] = Hit(vec4(tuv, 0.0), uvec4(instance, triangle, hit ? 1u : 0u,
+                                            hit ? instances[instance].info.y : 0u));
+    if (!hit) {
+        colors[index] = background;  // a hit's color comes from its material's kernel
+    }
 }

@@ -10,9 +10,15 @@ struct BvhNode {
 $nodes_layout readonly buffer Nodes {
     BvhNode nodes[];
 };
-// Triangles in leaf order: the indices (into `vertices`) of their corners; w: unused.
+// Triangles in leaf order: their corners' positions (object space), read in place by
+// the traversal, with in w (as uint bits) each corner's index into `vertices`.
+struct Triangle {
+    vec4 a;
+    vec4 b;
+    vec4 c;
+};
 $triangles_layout readonly buffer Triangles {
-    uvec4 triangles[];
+    Triangle triangles[];
 };
 // Two vec4 a vertex: (position, u), (normal, v), object space.
 $vertices_layout readonly buffer Vertices {
@@ -37,7 +43,8 @@ struct Ray {
 $rays_layout readonly buffer Rays {
     Ray rays[];
 };
-// Where ray i hit: t and barycentrics (u, v); the instance, the triangle, 1 if it hit.
+// Where ray i hit: t and barycentrics (u, v); the instance, the triangle, 1 if it hit,
+// and the material slot of the instance.
 struct Hit {
     vec4 tuv;
     uvec4 ids;
@@ -49,11 +56,39 @@ $colors_layout buffer Colors {
     vec4 colors[];
 };
 $trace_layout uniform Trace {
-    uvec4 counts;  // x: rays, y: the top level's root node, z: shadows on (1) or off (0)
+    // x: rays, y: the top level's root node, z: shadows on (1) or off (0), w: 1 where the
+    // rays are the camera's, made here (wgshlb_ray), 0 where `rays` holds them.
+    uvec4 counts;
+    uvec4 image;  // x, y: the image's width and height, z: rays a pixel
     // xy: one pixel across and down (y grows downwards) in view space, of a camera ray's
     // direction in perspective, of its origin in a parallel projection.
     vec4 pixel;
+    vec4 lens;  // x, y: the near and far planes; z, w: 1 / projection[0][0], 1 / [1][1]
+    vec4 background;  // what a ray that hits nothing sees
+    vec4 samples[4];  // xy: each of a pixel's rays' offset from its centre, in pixels
 };
+
+// Ray `index`: one the CPU sent (a bounce's), or the camera's, made as camera_rays in
+// render/raytracer.py makes them: index = (row * width + column) * rays a pixel + sample.
+Ray wgshlb_ray(uint index) {
+    if (counts.w == 0u) {
+        return rays[index];
+    }
+    uint pixelIndex = index / image.z;
+    vec2 offset = samples[index % image.z].xy;
+    uint x = pixelIndex % image.x;
+    uint y = pixelIndex / image.x;
+    float sx = ((float(x) + 0.5 + offset.x) / float(image.x) * 2.0 - 1.0) * lens.z;
+    float sy = (1.0 - (float(y) + 0.5 + offset.y) / float(image.y) * 2.0) * lens.w;
+    vec4 quad = vec4(0.0, 0.0, 1.0 + float(x % 2u), float(y % 2u));
+    float pixelAngle = 2.0 * lens.w / float(image.y);
+    if (camera.projectionType == 0) {
+        return Ray(vec4(0.0, 0.0, 0.0, lens.x), vec4(sx, sy, -1.0, lens.y),
+                   quad + vec4(0.0, pixelAngle / sqrt(sx * sx + sy * sy + 1.0), 0.0, 0.0));
+    }
+    return Ray(vec4(sx, sy, 0.0, lens.x), vec4(0.0, 0.0, -1.0, lens.y),
+               quad + vec4(pixelAngle, 0.0, 0.0, 0.0));
+}
 
 // The slab test: the entry distance of the ray into the box, or -1 when it misses it
 // within [tmin, tmax].
@@ -117,11 +152,10 @@ bool wgshlb_traceMesh(uint root, vec3 origin, vec3 direction, float tmin, bool a
         uint count = floatBitsToUint(node.upperCount.w);
         if (count > 0u) {
             for (uint i = first; i < first + count; ++i) {
-                uvec4 corners = triangles[i];
+                Triangle corners = triangles[i];
                 vec3 tuv;
-                if (wgshlb_hitTriangle(origin, direction, vertices[2u * corners.x].xyz,
-                                       vertices[2u * corners.y].xyz,
-                                       vertices[2u * corners.z].xyz, tmin, best, tuv)) {
+                if (wgshlb_hitTriangle(origin, direction, corners.a.xyz, corners.b.xyz,
+                                       corners.c.xyz, tmin, best, tuv)) {
                     best = tuv.x;
                     triangle = i;
                     uv = tuv.yz;

@@ -1,15 +1,20 @@
 #version 450
 // The ray tracer's shading kernel for one shader's materials: each invocation takes one
-// ray's hit; where it hit an actor of the material this dispatch shades, it sets the
-// fragment inputs from the hit (as private globals: a compute shader has no stage
-// inputs) and writes MainShader()'s color. lightVector casts shadow rays here.
+// hit on an actor of the material this dispatch shades, sets the fragment inputs from
+// it (as private globals: a compute shader has no stage inputs) and writes
+// MainShader()'s color. lightVector casts shadow rays here.
 //@include frame_blocks.glsl
 //@insert material
 //@insert textures
 //@include trace_scene.glsl
 
 $dispatch_layout uniform Dispatch {
-    uvec4 dispatch;  // x: the material slot this dispatch shades
+    uvec4 dispatch;  // x: the material's slot, y: its first entry in `shaded`, z: their count
+};
+// The rays whose hits are this pass's, sorted by material slot: this dispatch shades
+// shaded[dispatch.y .. dispatch.y + dispatch.z - 1].
+$shaded_layout readonly buffer Shaded {
+    uint shaded[];
 };
 
 // The fragment inputs, set from the hit. gPosition and gTexCoord are held at four
@@ -79,19 +84,14 @@ bool wgshlb_unshadowed(vec3 P, vec3 L, float d) {
 //@insert methods
 layout(local_size_x = $trace_workgroup) in;
 void main() {
-    uint index = gl_GlobalInvocationID.x;
-    if (index >= counts.x) {
+    if (gl_GlobalInvocationID.x >= dispatch.z) {
         return;
     }
+    uint index = shaded[dispatch.y + gl_GlobalInvocationID.x];
     Hit hit = hits[index];
-    if (hit.ids.z == 0u) {
-        return;
-    }
     Instance instance = instances[hit.ids.x];
-    if (instance.info.y != dispatch.x) {
-        return;
-    }
-    uvec4 corners = triangles[hit.ids.y];
+    Triangle triangle = triangles[hit.ids.y];
+    uvec3 corners = floatBitsToUint(vec3(triangle.a.w, triangle.b.w, triangle.c.w));
     vec4 a = vertices[2u * corners.x];
     vec4 b = vertices[2u * corners.y];
     vec4 c = vertices[2u * corners.z];
@@ -112,7 +112,7 @@ void main() {
     gColor = vec4(1.0);
     vec3 plane = cross(vb - va, vc - va);
     wgshlb_faceNormal = length(plane) > 0.0 ? normalize(plane) : vec3(0.0, 0.0, 1.0);
-    Ray ray = rays[index];
+    Ray ray = wgshlb_ray(index);
     if (ray.cone.z != 0.0) {
         // A camera ray: its quad's rays met on the triangle's plane (cone.z - 1 and cone.w:
         // the pixel's column and row in its quad; the rasterizer's derivatives are coarse,
