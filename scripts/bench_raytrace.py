@@ -17,7 +17,7 @@ Tables:
    (what `mesh_bvh` does, numpy on one core), median of up to 3 builds. Embree: a new
    scene, `TriangleMesh` from the same (T, 3, 3) float32 triangles and the commit (the
    first `run`, one ray), on a device made once beforehand; median of as many builds.
-   Goal: 1M triangles (level 8: 1.31M) under 2 s.
+   Goal: 1M triangles (level 8's first 1,000,000; the whole level is 1.31M) under 2 s.
 2. Primary rays: each shipped scene (`assets/scenes/*.toml`) at its own size and a
    1.31M-triangle sphere filling a 640x480 view, one ray a pixel from `camera_rays`.
    Ours "total": `RayTracer(isolate=False).trace_rays` (builds the top level, uploads the
@@ -529,28 +529,33 @@ def bvh_table(levels: tuple[int, ...], frames: int, embree: bool, workdir: Path)
           f"+ build_bvh (numpy, one core); Embree: TriangleMesh + commit (its threads, "
           f"{os.cpu_count()} cores); median of {repeats}")
     rows, jobs = [], []
-    for level in levels:
+    # Each level whole; with level 8 also its first 1,000,000 triangles: the goal's size.
+    cases = [(str(level), level, None) for level in levels]
+    if 8 in levels:
+        cases.append(("8, 1M", 8, 1_000_000))
+    for label, level, first in cases:
         mesh = builtin_mesh("sphere", level)
+        indices = mesh.indices if first is None else mesh.indices[:3 * first]
         times, bvh = [], None
         for _ in range(repeats):
             start = time.perf_counter()
-            bounds = triangle_bounds(mesh.positions, mesh.indices)
+            bounds = triangle_bounds(mesh.positions, indices)
             bounded = time.perf_counter()
             bvh = build_bvh(*bounds)
             times.append((time.perf_counter() - start, bounded - start))
         total = statistics.median(t for t, _ in times)
         bounds_s = statistics.median(b for _, b in times)
         assert bvh is not None
-        rows.append((level, len(mesh.indices) // 3, bounds_s, total, len(bvh.count)))
+        rows.append((label, len(indices) // 3, bounds_s, total, len(bvh.count)))
         if embree:
-            path = workdir / f"sphere{level}.npy"
-            np.save(path, sphere_triangles(level))
-            jobs.append({"kind": "build", "name": f"sphere{level}", "triangles": str(path),
+            path = workdir / f"sphere{label}.npy"
+            np.save(path, sphere_triangles(level)[:first])
+            jobs.append({"kind": "build", "name": f"sphere{label}", "triangles": str(path),
                          "repeats": repeats})
     report: dict[str, Any] | str = "skipped (--no-embree)"
     if embree:
         report = run_embree(jobs, workdir)
-    table(f"{'mesh':>8} {'triangles':>10} | {'bounds ms':>9} {'ours s':>8} {'nodes':>8} | "
+    table(f"{'mesh':>12} {'triangles':>10} | {'bounds ms':>9} {'ours s':>8} {'nodes':>8} | "
           f"{'Embree s':>9} {'mesh s':>7} {'commit s':>8} | {'ours/Embree':>11}")
     for level, count, bounds_s, total, nodes in rows:
         theirs = report["results"].get(f"sphere{level}", {}) if isinstance(report, dict) else {}
@@ -559,7 +564,7 @@ def bvh_table(levels: tuple[int, ...], frames: int, embree: bool, workdir: Path)
                      f"{theirs['commit_s']:>8.3f} | {total / theirs['seconds']:>11.2f}")
         else:
             cells = f"{'-':>9} {'-':>7} {'-':>8} | {'-':>11}"
-        print(f"{'level ' + str(level):>8} {count:>10} | {bounds_s * 1000:>9.1f} {total:>8.3f} "
+        print(f"{'level ' + level:>12} {count:>10} | {bounds_s * 1000:>9.1f} {total:>8.3f} "
               f"{nodes:>8} | {cells}", flush=True)
         if "error" in theirs:
             print(f"  Embree, level {level}: {theirs['error']}")
