@@ -24,14 +24,14 @@ from wgshlb.glsl.proven import ProvenShaders
 from wgshlb.glsl.targets import DEFAULT_TARGET, TARGETS, TRACE, VULKAN, Target
 from wgshlb.gpu.device import NoAdapterError
 from wgshlb.gpu.gl import GlUnavailable
-from wgshlb.language.cache import default_cache
+from wgshlb.language.cache import ParseCache, default_cache
 from wgshlb.language.library import load_library, parse_source, read_source
 from wgshlb.language.model import Shader, TextureProperty
 from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
 from wgshlb.render.gl_renderer import GL_LAYOUTS, GlBackendError, GlRenderer
 from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
-from wgshlb.render.renderer import BINDINGS, FrameStats, Renderer
+from wgshlb.render.renderer import BINDINGS, FrameStats, RenderedFrame, Renderer
 from wgshlb.scene.model import Scene
 from wgshlb.session import Session
 from wgshlb.texture.texture import default_problems
@@ -336,9 +336,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     # Scenes under --root are untrusted: every shader goes through the worker.
     proven = None if root is not None else ProvenShaders.default()
     if args.raytrace:
-        return _render_traced(args, session, width, height)
+        return _render_traced(args, session, cache, width, height)
     if args.backend == "gl":
-        return _render_gl(args, session, width, height)
+        return _render_gl(args, session, cache, width, height)
     with _early_compiler(session, proven, args.binding == "batched") as compiler, \
             Renderer(binding=args.binding, compiler=compiler, proven=proven) as renderer:
         largest = renderer.device.limits["max-texture-dimension-2d"]
@@ -356,7 +356,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     return _write_render(args, cache, frame, timings, reports, width, height)
 
 
-def _render_gl(args: argparse.Namespace, session: Session, width: int, height: int) -> int:
+def _render_gl(args: argparse.Namespace, session: Session, cache: ParseCache | None, width: int,
+               height: int) -> int:
     """`render --backend gl`: the same plan through OpenGL (render/gl_renderer.py)."""
     if args.msaa != 1:
         raise UsageError("--backend gl renders without MSAA: use --msaa 1")
@@ -366,11 +367,11 @@ def _render_gl(args: argparse.Namespace, session: Session, width: int, height: i
         reports = (check_non_finite(renderer, session.scene, session.actors,
                                     session.materials, width, height)
                    if args.check_nan else [])
-    return _write_render(args, default_cache(), frame, timings, reports, width, height)
+    return _write_render(args, cache, frame, timings, reports, width, height)
 
 
-def _render_traced(args: argparse.Namespace, session: Session, width: int,
-                   height: int) -> int:
+def _render_traced(args: argparse.Namespace, session: Session, cache: ParseCache | None,
+                   width: int, height: int) -> int:
     """`render --raytrace`: the ray tracer (render/raytracer.py), every material's kernel
     compiled in the worker first."""
     from wgshlb.render.raytracer import RayTracer
@@ -392,18 +393,18 @@ def _render_traced(args: argparse.Namespace, session: Session, width: int,
             return tracer.render(scene, actors, w, h, msaa, reflectivity)
 
         frame = draw(session.scene, session.actors, width, height, args.msaa)
+        traced = tracer.last_stats  # of the whole frame (--check-nan draws parts)
         timings = _timed_frames(_Drawer(draw), session, width, height, args)
         reports = (check_non_finite(_Drawer(draw), session.scene, session.actors,
                                     session.materials, width, height)
                    if args.check_nan else [])
-        traced = tracer.last_stats
     if args.stats:
         print("ray tracing:")
         for name, value in (("rays", traced.rays), ("bounce rays", traced.bounce_rays),
                             ("instances", traced.instances), ("triangles", traced.triangles),
                             ("bvh nodes", traced.bvh_nodes)):
             print(f"  {name:<20} {value}")
-    return _write_render(args, default_cache(), frame, timings, reports, width, height)
+    return _write_render(args, cache, frame, timings, reports, width, height)
 
 
 class _Drawer:
@@ -413,8 +414,8 @@ class _Drawer:
         self.render = draw
 
 
-def _write_render(args: argparse.Namespace, cache: object, frame: object, timings: list,
-                  reports: list, width: int, height: int) -> int:
+def _write_render(args: argparse.Namespace, cache: ParseCache | None, frame: RenderedFrame,
+                  timings: list, reports: list, width: int, height: int) -> int:
     """The outputs of `render`, whichever backend drew the frame."""
     write_png(args.output, frame.image)
     print(f"wrote {args.output} ({width}x{height}, msaa {args.msaa})")
