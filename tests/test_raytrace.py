@@ -309,3 +309,30 @@ def test_code_that_cannot_be_ray_traced_is_reported_at_its_line(tmp_path: Path) 
                              "-o", str(tmp_path / "out.png"), "--size", "16", "16"], cwd=ROOT,
                             capture_output=True, text=True, timeout=300)
     assert raster.returncode == 0, raster.stderr  # the rasterizer takes it
+
+
+def test_render_raytrace_outputs_and_refusals(tmp_path: Path) -> None:
+    require_adapter()
+    done = subprocess.run([sys.executable, "-m", "wgshlb", "render", "assets/scenes/raytrace.toml",
+                           "--raytrace", "--size", "96", "40", "--msaa", "4", "--bounces", "2",
+                           "-o", str(tmp_path / "t.png"), "--float", str(tmp_path / "t.npy"),
+                           "--stats", "--check-nan", "--frames", "1"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    rows = dict(line.strip().rsplit(None, 1) for line in done.stdout.splitlines()
+                if line.startswith("  "))
+    assert int(rows["rays"]) > 96 * 40 * 4 and int(rows["bounce rays"]) > 0  # the floor
+    assert int(rows["instances"]) == 4 and "no NaN or Inf" in done.stdout
+    image = np.load(tmp_path / "t.npy")
+    session = Session.open(ROOT / "assets/scenes/raytrace.toml")
+    reflectivity = {id(session.materials["floor"]): 0.35}
+    with RayTracer(isolate=False, bounces=2) as tracer:
+        expected = tracer.render(session.scene, session.actors, 96, 40, 4, reflectivity).image
+    assert np.abs(image - expected).max() <= 1e-6  # the command is the tracer
+    for extra, message in ((["--backend", "gl"], "takes no --backend gl"),
+                           (["--bounces", "-1"], "--bounces must be at least 0")):
+        refused = subprocess.run([sys.executable, "-m", "wgshlb", "render",
+                                  "assets/scenes/demo.toml", "--raytrace", "-o",
+                                  str(tmp_path / "r.png"), *extra], cwd=ROOT,
+                                 capture_output=True, text=True, timeout=300)
+        assert refused.returncode == 2 and message in refused.stderr
