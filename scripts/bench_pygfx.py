@@ -34,7 +34,6 @@ import argparse
 import json
 import math
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -42,9 +41,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from peer_venv import ensure_venv, last_line
+
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = Path(__file__).resolve()
-VENV = ROOT / ".bench-venv" / "pygfx"
 WARMUP_FRAMES = 3
 MODES = ("distinct", "shared")
 SPACING = 2.5
@@ -52,7 +52,6 @@ FOV_DEGREES = 40.0
 # sphere_geometry(1, 10, 5): 100 indexed triangles, of which the 20 at the poles are
 # degenerate, so 80 visible ones, the same as wgshlb's level-1 icosphere.
 SPHERE_SEGMENTS = (10, 5)
-INSTALL_TIMEOUT_S = 1200
 WORKER_TIMEOUT_S = 3600
 
 _last_info: dict[str, Any] = {}
@@ -65,55 +64,9 @@ def _log(message: str) -> None:
     print(f"bench_pygfx: {message}", file=sys.stderr, flush=True)
 
 
-def _venv_python() -> Path:
-    return VENV / "bin" / "python"
-
-
-def _pygfx_importable(python: Path) -> bool:
-    if not python.exists():
-        return False
-    try:
-        done = subprocess.run([str(python), "-c", "import pygfx, rendercanvas.offscreen"],
-                              capture_output=True, timeout=300, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return False
-    return done.returncode == 0
-
-
-def _last_line(text: str) -> str:
-    lines = [line.strip() for line in text.splitlines()
-             if line.strip() and not line.lstrip().startswith("WARNING:")]
-    return lines[-1] if lines else "no output"
-
-
 def ensure_pygfx_venv() -> Path | str:
     """The venv's python, creating the venv and installing pygfx the first time; or why not."""
-    python = _venv_python()
-    if _pygfx_importable(python):
-        return python
-    base = shutil.which("python3") or sys.executable
-    _log(f"creating {VENV.relative_to(ROOT)} ...")
-    try:
-        made = subprocess.run([base, "-m", "venv", "--clear", str(VENV)], capture_output=True,
-                              text=True, timeout=300, check=False)
-    except (OSError, subprocess.SubprocessError) as error:
-        return f"could not create the pygfx venv: {error}."
-    if made.returncode != 0:
-        return f"could not create the pygfx venv: {_last_line(made.stderr + made.stdout)}."
-    _log("installing pygfx with pip (once) ...")
-    start = time.perf_counter()
-    try:
-        pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "pygfx"],
-                             capture_output=True, text=True, timeout=INSTALL_TIMEOUT_S,
-                             check=False)
-    except (OSError, subprocess.SubprocessError) as error:
-        return f"pip install pygfx failed: {error}."
-    if pip.returncode != 0:
-        return f"pip install pygfx failed: {_last_line(pip.stderr + pip.stdout)}."
-    if not _pygfx_importable(python):
-        return "pygfx was installed but cannot be imported in the pygfx venv."
-    _log(f"installed pygfx in {time.perf_counter() - start:.0f} s")
-    return python
+    return ensure_venv("pygfx", ["pygfx"], "pygfx, rendercanvas.offscreen", _log)
 
 
 def last_run_info() -> dict[str, Any]:
@@ -140,7 +93,7 @@ def pygfx_frame_times(counts: list[int], frames: int, size: int
         lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
         if not lines:
             return (f"the pygfx worker exited {done.returncode} without a result: "
-                    f"{_last_line(done.stderr)}.")
+                    f"{last_line(done.stderr)}.")
         report = json.loads(lines[-1])
         if not report.get("ok"):
             return str(report.get("error", "the pygfx worker failed."))

@@ -57,7 +57,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -70,6 +69,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from peer_venv import ensure_venv, last_line
 
 if TYPE_CHECKING:
     import wgpu
@@ -81,7 +81,6 @@ if TYPE_CHECKING:
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = Path(__file__).resolve()
 VENV = ROOT / ".bench-venv" / "embree"
-INSTALL_TIMEOUT_S = 1200
 WORKER_TIMEOUT_S = 1800
 BVH_LEVELS = (5, 6, 7, 8)
 BIG_LEVEL = 8
@@ -98,50 +97,10 @@ def _log(message: str) -> None:
     print(f"bench_raytrace: {message}", file=sys.stderr, flush=True)
 
 
-def _last_line(text: str) -> str:
-    lines = [line.strip() for line in text.splitlines()
-             if line.strip() and not line.lstrip().startswith("WARNING:")]
-    return lines[-1] if lines else "no output"
-
-
-def _embree_importable(python: Path) -> bool:
-    if not python.exists():
-        return False
-    try:
-        done = subprocess.run(
-            [str(python), "-c", "import numpy, embreex.rtcore_scene, embreex.mesh_construction"],
-            capture_output=True, timeout=300, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return False
-    return done.returncode == 0
-
-
 def ensure_embree_venv() -> Path | str:
     """The Embree venv's python, made and filled with pip the first time; or why not."""
-    python = VENV / "bin" / "python"
-    if _embree_importable(python):
-        return python
-    base = shutil.which("python3") or sys.executable
-    _log(f"creating {VENV.relative_to(ROOT)} ...")
-    try:
-        made = subprocess.run([base, "-m", "venv", "--clear", str(VENV)], capture_output=True,
-                              text=True, timeout=300, check=False)
-    except (OSError, subprocess.SubprocessError) as error:
-        return f"could not create the Embree venv: {error}."
-    if made.returncode != 0:
-        return f"could not create the Embree venv: {_last_line(made.stderr + made.stdout)}."
-    _log("installing embreex and numpy with pip (once) ...")
-    try:
-        pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "embreex", "numpy"],
-                             capture_output=True, text=True, timeout=INSTALL_TIMEOUT_S,
-                             check=False)
-    except (OSError, subprocess.SubprocessError) as error:
-        return f"pip install embreex failed: {error}."
-    if pip.returncode != 0:
-        return f"pip install embreex failed: {_last_line(pip.stderr + pip.stdout)}."
-    if not _embree_importable(python):
-        return "embreex was installed but cannot be imported in the Embree venv."
-    return python
+    return ensure_venv("embree", ["embreex", "numpy"],
+                       "numpy, embreex.rtcore_scene, embreex.mesh_construction", _log)
 
 
 def run_embree(jobs: list[dict[str, Any]], workdir: Path) -> dict[str, Any] | str:
@@ -164,7 +123,7 @@ def run_embree(jobs: list[dict[str, Any]], workdir: Path) -> dict[str, Any] | st
         lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
         if not lines:
             return (f"the Embree worker exited {done.returncode} without a result: "
-                    f"{_last_line(done.stderr)}.")
+                    f"{last_line(done.stderr)}.")
         report = json.loads(lines[-1])
         if not report.get("ok"):
             return str(report.get("error", "the Embree worker failed."))

@@ -131,6 +131,21 @@ vec3 wgshlb_inverse(vec3 d) {
                       abs(d.z) > 1e-30 ? d.z : 1e-30);
 }
 
+// The children of the inner node whose first child is `first` that the ray enters
+// before `best`: how many (0, 1 or 2), the nearer one and the farther.
+int wgshlb_children(uint first, vec3 origin, vec3 inverse, float tmin, float best,
+                    out uint nearer, out uint farther) {
+    float left = wgshlb_enterBox(nodes[first].lowerFirst.xyz, nodes[first].upperCount.xyz,
+                                 origin, inverse, tmin, best);
+    float right = wgshlb_enterBox(nodes[first + 1u].lowerFirst.xyz,
+                                  nodes[first + 1u].upperCount.xyz, origin, inverse, tmin,
+                                  best);
+    bool leftNearer = left >= 0.0 && (right < 0.0 || left <= right);
+    nearer = leftNearer ? first : first + 1u;
+    farther = leftNearer ? first + 1u : first;
+    return (left >= 0.0 ? 1 : 0) + (right >= 0.0 ? 1 : 0);
+}
+
 // Nearer-child-first traversal of the bottom level under `root`, in object space.
 // `best` holds the nearest t so far (shrinks when a triangle is nearer).
 bool wgshlb_traceMesh(uint root, vec3 origin, vec3 direction, float tmin, bool anyHit,
@@ -167,20 +182,15 @@ bool wgshlb_traceMesh(uint root, vec3 origin, vec3 direction, float tmin, bool a
             }
             continue;
         }
-        float left = wgshlb_enterBox(nodes[first].lowerFirst.xyz, nodes[first].upperCount.xyz,
-                                     origin, inverse, tmin, best);
-        float right = wgshlb_enterBox(nodes[first + 1u].lowerFirst.xyz,
-                                      nodes[first + 1u].upperCount.xyz, origin, inverse,
-                                      tmin, best);
+        uint nearer;
+        uint farther;
+        int visits = wgshlb_children(first, origin, inverse, tmin, best, nearer, farther);
         // The farther child goes on the stack first, so the nearer is visited first.
-        if (left >= 0.0 && right >= 0.0) {
-            bool leftNearer = left <= right;
-            stack[top++] = leftNearer ? first + 1u : first;
-            stack[top++] = leftNearer ? first : first + 1u;
-        } else if (left >= 0.0) {
-            stack[top++] = first;
-        } else if (right >= 0.0) {
-            stack[top++] = first + 1u;
+        if (visits == 2) {
+            stack[top++] = farther;
+        }
+        if (visits > 0) {
+            stack[top++] = nearer;
         }
     }
     return found;
@@ -228,19 +238,15 @@ bool wgshlb_traceScene(vec3 origin, vec3 direction, float tmin, float tmax, bool
             }
             continue;
         }
-        float left = wgshlb_enterBox(nodes[first].lowerFirst.xyz, nodes[first].upperCount.xyz,
-                                     origin, inverse, tmin, best);
-        float right = wgshlb_enterBox(nodes[first + 1u].lowerFirst.xyz,
-                                      nodes[first + 1u].upperCount.xyz, origin, inverse,
-                                      tmin, best);
-        if (left >= 0.0 && right >= 0.0) {
-            bool leftNearer = left <= right;
-            stack[top++] = leftNearer ? first + 1u : first;
-            stack[top++] = leftNearer ? first : first + 1u;
-        } else if (left >= 0.0) {
-            stack[top++] = first;
-        } else if (right >= 0.0) {
-            stack[top++] = first + 1u;
+        uint nearer;
+        uint farther;
+        int visits = wgshlb_children(first, origin, inverse, tmin, best, nearer, farther);
+        // The farther child goes on the stack first, so the nearer is visited first.
+        if (visits == 2) {
+            stack[top++] = farther;
+        }
+        if (visits > 0) {
+            stack[top++] = nearer;
         }
     }
     return found;
