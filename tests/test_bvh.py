@@ -15,7 +15,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from wgshlb.scene.bvh import MAX_BINS, SMALL_NODE_SIZE, Bvh, build_bvh, mesh_bvh, triangle_bounds
+from wgshlb.scene.bvh import (
+    MAX_BINS,
+    SMALL_NODE_SIZE,
+    Bvh,
+    build_bvh,
+    levels,
+    mesh_bvh,
+    triangle_bounds,
+)
 from wgshlb.scene.meshes import MeshData, builtin_mesh
 
 # ----------------------------------------------------------------------------- structure
@@ -413,3 +421,18 @@ def test_traversal_of_triangle_soups_matches_brute_force(triangles: int, seed: i
         bvh = build_bvh(*triangle_bounds(mesh.positions, mesh.indices), leaf_size=leaf_size,
                         bins=2 + seed % 15)
     check_rays(mesh, bvh, seed)
+
+
+@settings(max_examples=30, deadline=None)
+@given(count=st.integers(1, 300), seed=st.integers(0, 2**32 - 1))
+def test_levels_is_the_deepest_leafs_depth(count: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    low = rng.uniform(-5, 5, (count, 3)).astype(np.float32)
+    bvh = build_bvh(low, low + rng.uniform(0, 1, (count, 3)).astype(np.float32), leaf_size=2)
+
+    def depth(node: int) -> int:  # the plain recursion
+        if bvh.count[node] > 0:
+            return 1
+        return 1 + max(depth(int(bvh.first[node])), depth(int(bvh.first[node]) + 1))
+
+    assert levels(bvh) == depth(0)

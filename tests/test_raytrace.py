@@ -278,6 +278,19 @@ def test_gpu_traversal_equals_brute_force(tracer: RayTracer,
         assert np.isclose(own[0], expected, rtol=1e-4, atol=1e-5)
 
 
+def test_a_bvh_deeper_than_the_traversal_stack_is_refused(
+        tracer: RayTracer, monkeypatch: pytest.MonkeyPatch) -> None:
+    from wgshlb.glsl import bindings
+    from wgshlb.render.raytracer import RayTracerError
+    from wgshlb.scene.bvh import levels, mesh_bvh
+
+    mesh = builtin_mesh("sphere", 3)
+    monkeypatch.setattr(bindings, "TRACE_STACK", levels(mesh_bvh(mesh)) - 1)
+    ball = RenderActor("ball", mesh, "sphere:3", Material(shader(FLAT)))
+    with pytest.raises(RayTracerError, match="the BVH of mesh sphere:3 is .* levels deep"):
+        tracer.render(Scene(camera=Camera(position=(0.0, 0.0, 5.0))), [ball], 8, 8)
+
+
 def test_camera_rays_follow_the_projection() -> None:
     scene = Scene(camera=Camera(fov=90.0))
     from wgshlb.render.frame_data import projection_matrix

@@ -31,6 +31,7 @@ from wgshlb.layout.block import RULES, BlockLayout, MemberLayout, layout_block
 from wgshlb.render.gl_renderer import GL_LAYOUTS, GlBackendError, GlRenderer
 from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
+from wgshlb.render.raytracer import RayTracer, RayTracerError
 from wgshlb.render.renderer import BINDINGS, FrameStats, RenderedFrame, Renderer
 from wgshlb.scene.model import Scene
 from wgshlb.session import Session
@@ -374,8 +375,6 @@ def _render_traced(args: argparse.Namespace, session: Session, cache: ParseCache
                    width: int, height: int) -> int:
     """`render --raytrace`: the ray tracer (render/raytracer.py), every material's kernel
     compiled in the worker first."""
-    from wgshlb.render.raytracer import RayTracer
-
     if args.backend != "vulkan":
         raise UsageError("--raytrace traces through wgpu: it takes no --backend gl")
     if args.bounces < 0:
@@ -628,7 +627,7 @@ def _main(argv: list[str] | None) -> int:
         _print_diagnostics(error.diagnostics)
         return 1
     except (CompilerUnavailable, NoAdapterError, files.FileError, GlUnavailable,
-            GlBackendError) as error:
+            GlBackendError, RayTracerError) as error:
         print(f"wgshlb: {error}", file=sys.stderr)
         return 1
     except BrokenPipeError:  # before OSError, which it is a kind of

@@ -44,7 +44,7 @@ from wgshlb.render.resources import UNIFORM_USAGE, MaterialCache
 from wgshlb.render.stats import FrameStats, FrameTimes
 from wgshlb.render.textures import TextureCache, material_layout_entries
 from wgshlb.scene.build import RenderActor
-from wgshlb.scene.bvh import Bvh, build_bvh, mesh_bvh
+from wgshlb.scene.bvh import Bvh, build_bvh, levels, mesh_bvh
 from wgshlb.scene.meshes import MeshData
 from wgshlb.scene.model import Scene
 
@@ -88,12 +88,21 @@ def _nodes(bvh: Bvh, node_offset: int, primitive_offset: int) -> np.ndarray:
     return packed
 
 
+def _traversable(bvh: Bvh, what: str) -> Bvh:
+    """`bvh`, if the kernels' traversal stack holds its depth."""
+    depth = levels(bvh)
+    if depth > bindings.TRACE_STACK:
+        raise RayTracerError(f"the BVH of {what} is {depth} levels deep; the ray tracer's "
+                             f"traversal stack holds {bindings.TRACE_STACK}")
+    return bvh
+
+
 def _mesh_buffers(meshes: Mapping[str, MeshData]) -> _SceneBuffers:
     nodes, triangles, vertices = [], [], []
     roots, lower, upper = {}, {}, {}
     node_count = triangle_count = vertex_count = 0
     for key, mesh in meshes.items():
-        bvh = mesh_bvh(mesh)
+        bvh = _traversable(mesh_bvh(mesh), f"mesh {key}")
         nodes.append(_nodes(bvh, node_count, triangle_count))
         triangles.append(mesh.indices.reshape(-1, 3)[bvh.order].astype(np.uint32)
                          + vertex_count)
@@ -372,8 +381,8 @@ class RayTracer:
                             for bits in np.ndindex(2, 2, 2)], axis=1)  # (K, 8, 3)
         carried = np.einsum("kij,kcj->kci", model_view[keep, :3, :3], corners) \
             + model_view[keep, None, :3, 3]
-        top = build_bvh(carried.min(axis=1).astype(np.float32),
-                        carried.max(axis=1).astype(np.float32))
+        top = _traversable(build_bvh(carried.min(axis=1).astype(np.float32),
+                                     carried.max(axis=1).astype(np.float32)), "the actors")
         order = keep[top.order]
         records = np.zeros(len(order), INSTANCE_DTYPE)
         chosen = model_view[order]

@@ -442,3 +442,15 @@ def mesh_bvh(mesh: MeshData) -> Bvh:
         bvh = build_bvh(*triangle_bounds(mesh.positions, mesh.indices))
         _mesh_bvhs[mesh] = bvh
     return bvh
+
+
+def levels(bvh: Bvh) -> int:
+    """The number of node levels from the root to the deepest leaf (1 for a lone leaf):
+    what bounds a traversal stack, which holds at most this many nodes at a time."""
+    frontier = np.zeros(1, np.intp)
+    count = 0
+    while len(frontier):
+        count += 1
+        inner = frontier[bvh.count[frontier] == 0]
+        frontier = np.concatenate([bvh.first[inner], bvh.first[inner] + 1]).astype(np.intp)
+    return count
