@@ -29,8 +29,7 @@ DISPATCH_GROUP = 3
 TRACE_STORAGE = ("Nodes", "Triangles", "Vertices", "Instances", "Rays", "Hits", "Colors")
 TRACE_WRITTEN = ("Hits", "Colors")  # read-write: the kernels write them
 TRACE_WORKGROUP = 64  # invocations of a trace kernel's workgroup, one ray each
-TRACE_STACK = 24  # nodes a traversal stack holds: deeper BVHs are refused (measured: naga
-# zero-fills the stack at every call, so a larger one costs: 48 entries were 1.3x slower)
+TRACE_STACK = 64  # nodes a traversal stack holds: deeper BVHs are refused
 
 MAX_LIGHTS = 8  # the length of `lights.props`; only lights that are on are sent
 # WebGPU's default maxSampledTexturesPerShaderStage and maxSamplersPerShaderStage, and

@@ -146,12 +146,17 @@ int wgshlb_children(uint first, vec3 origin, vec3 inverse, float tmin, float bes
     return (left >= 0.0 ? 1 : 0) + (right >= 0.0 ? 1 : 0);
 }
 
+// The traversals' stacks, one a level: globals, not locals, because naga zero-fills a
+// local array at every call (a bottom level is entered once per instance a ray meets).
+// Not reentrant: the scene's traversal calls the mesh's, nothing else calls either.
+uint wgshlb_meshStack[$trace_stack];
+uint wgshlb_sceneStack[$trace_stack];
+
 // Nearer-child-first traversal of the bottom level under `root`, in object space.
 // `best` holds the nearest t so far (shrinks when a triangle is nearer).
 bool wgshlb_traceMesh(uint root, vec3 origin, vec3 direction, float tmin, bool anyHit,
                       inout float best, out uint triangle, out vec2 uv) {
     vec3 inverse = wgshlb_inverse(direction);
-    uint stack[$trace_stack];
     int top = 0;
     bool found = false;
     triangle = 0u;
@@ -160,9 +165,9 @@ bool wgshlb_traceMesh(uint root, vec3 origin, vec3 direction, float tmin, bool a
                         inverse, tmin, best) < 0.0) {
         return false;
     }
-    stack[top++] = root;
+    wgshlb_meshStack[top++] = root;
     while (top > 0) {
-        BvhNode node = nodes[stack[--top]];
+        BvhNode node = nodes[wgshlb_meshStack[--top]];
         uint first = floatBitsToUint(node.lowerFirst.w);
         uint count = floatBitsToUint(node.upperCount.w);
         if (count > 0u) {
@@ -187,10 +192,10 @@ bool wgshlb_traceMesh(uint root, vec3 origin, vec3 direction, float tmin, bool a
         int visits = wgshlb_children(first, origin, inverse, tmin, best, nearer, farther);
         // The farther child goes on the stack first, so the nearer is visited first.
         if (visits == 2) {
-            stack[top++] = farther;
+            wgshlb_meshStack[top++] = farther;
         }
         if (visits > 0) {
-            stack[top++] = nearer;
+            wgshlb_meshStack[top++] = nearer;
         }
     }
     return found;
@@ -202,7 +207,6 @@ bool wgshlb_traceMesh(uint root, vec3 origin, vec3 direction, float tmin, bool a
 bool wgshlb_traceScene(vec3 origin, vec3 direction, float tmin, float tmax, bool anyHit,
                        out vec3 tuv, out uint instanceHit, out uint triangleHit) {
     vec3 inverse = wgshlb_inverse(direction);
-    uint stack[$trace_stack];
     int top = 0;
     float best = tmax;
     bool found = false;
@@ -214,9 +218,9 @@ bool wgshlb_traceScene(vec3 origin, vec3 direction, float tmin, float tmax, bool
                         inverse, tmin, best) < 0.0) {
         return false;
     }
-    stack[top++] = root;
+    wgshlb_sceneStack[top++] = root;
     while (top > 0) {
-        BvhNode node = nodes[stack[--top]];
+        BvhNode node = nodes[wgshlb_sceneStack[--top]];
         uint first = floatBitsToUint(node.lowerFirst.w);
         uint count = floatBitsToUint(node.upperCount.w);
         if (count > 0u) {
@@ -243,10 +247,10 @@ bool wgshlb_traceScene(vec3 origin, vec3 direction, float tmin, float tmax, bool
         int visits = wgshlb_children(first, origin, inverse, tmin, best, nearer, farther);
         // The farther child goes on the stack first, so the nearer is visited first.
         if (visits == 2) {
-            stack[top++] = farther;
+            wgshlb_sceneStack[top++] = farther;
         }
         if (visits > 0) {
-            stack[top++] = nearer;
+            wgshlb_sceneStack[top++] = nearer;
         }
     }
     return found;
