@@ -2,15 +2,16 @@
 `MainShader()`, with shadows and reflections, in wgpu compute shaders (GLSL through naga;
 wgpu-py has no ray-tracing API and lavapipe no ray queries).
 
-A frame: the CPU makes the camera's rays (one a pixel, or four at MSAA 4's sample
-positions) and the scene's two-level BVH in view space: one bottom level per mesh
-(scene/bvh.py, cached), one top level over the actors' boxes, rebuilt each frame. The
-trace kernel (shaders/trace_rays.glsl) finds each ray's nearest hit; then each material
-in view gets one dispatch of its shader's shading kernel (the trace target's GLSL,
-shaders/trace_shade.glsl), which shades that material's hits, its lightVector casting a
-shadow ray per light. For a material whose scene entry sets `trace = { reflectivity = R }`
-the CPU makes the reflected rays of its hits and the same passes shade them: a bounce,
-repeated `bounces` times (no recursion in GLSL). Samples are averaged into pixels.
+A frame: the scene's two-level BVH in view space, one bottom level per mesh
+(scene/bvh.py, cached, kept on the GPU) and one top level over the actors' boxes,
+rebuilt each frame. The trace kernel (shaders/trace_rays.glsl) makes the camera's rays
+(one a pixel, or four at MSAA 4's sample positions; `camera_rays` is the same rule in
+numpy) and finds each one's nearest hit; the CPU sorts the hits by material, and each
+material gets one dispatch of its shader's shading kernel (the trace target's GLSL,
+shaders/trace_shade.glsl) over its own hits, its lightVector casting a shadow ray per
+light. For a material whose scene entry sets `trace = { reflectivity = R }` the CPU
+makes the reflected rays of its hits and the same passes shade them: a bounce, repeated
+`bounces` times (no recursion in GLSL). Samples are averaged into pixels.
 """
 
 from __future__ import annotations
