@@ -28,7 +28,7 @@ from wgshlb.editor import navigation
 from wgshlb.editor.app import VIEWPORT_FORMAT, WATCH_SECONDS, Editor
 from wgshlb.editor.window import WINDOW_SIZE, run_editor
 from wgshlb.language.cache import default_cache
-from wgshlb.render.frame_data import look_at, projection_matrix
+from wgshlb.render.frame_data import projection_matrix, view_matrix
 from wgshlb.render.renderer import FrameTarget, Renderer
 from wgshlb.scene.model import Camera
 from wgshlb.session import Session
@@ -69,8 +69,7 @@ def read_pixel(device: wgpu.GPUDevice, texture: wgpu.GPUTexture, x: int, y: int)
 def screen_point(camera: Camera, point: tuple[float, float, float], width: int,
                  height: int) -> tuple[int, int]:
     """The pixel (column, row from the top) a world point lands on."""
-    view = look_at(*(np.asarray(v, dtype=np.float64)
-                     for v in (camera.position, camera.target, camera.up)))
+    view = view_matrix(camera)
     clip = projection_matrix(camera, width / height) @ view @ np.array([*point, 1.0])
     x, y = clip[:2] / clip[3]
     return int((x + 1) / 2 * width), int((1 - y) / 2 * height)

@@ -226,11 +226,10 @@ def interleaved_medians(functions: list[Callable[[], object]], frames: int) -> l
 
 
 def view_of(scene: Scene) -> np.ndarray:
-    from wgshlb.render.frame_data import look_at
+    from wgshlb.render.frame_data import view_matrix
 
     camera = scene.camera
-    return look_at(*(np.asarray(v, dtype=np.float64)
-                     for v in (camera.position, camera.target, camera.up)))
+    return view_matrix(camera)
 
 
 def view_triangles(scene: Scene, actors: list[RenderActor]) -> np.ndarray:

@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 from wgshlb.render import frame_data
-from wgshlb.render.frame_data import look_at, model_matrices
+from wgshlb.render.frame_data import model_matrices, view_matrix
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.model import Camera
 
@@ -35,7 +35,7 @@ def _tuple(value: np.ndarray) -> tuple[float, float, float]:
 
 def _axes(camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World-space right, up and forward of the camera's view, as the renderer builds it."""
-    view = look_at(_vec(camera.position), _vec(camera.target), _vec(camera.up))
+    view = view_matrix(camera)
     return view[0, :3], view[1, :3], -view[2, :3]
 
 

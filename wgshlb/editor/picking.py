@@ -8,7 +8,7 @@ import weakref
 
 import numpy as np
 
-from wgshlb.render.frame_data import look_at, model_matrices, projection_matrix
+from wgshlb.render.frame_data import model_matrices, projection_matrix, view_matrix
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import MeshData
 from wgshlb.scene.model import Camera
@@ -27,8 +27,7 @@ def pixel_ray(camera: Camera, x: float, y: float, width: int,
               height: int) -> tuple[np.ndarray, np.ndarray, float, float]:
     """The world-space ray through pixel coordinates (x, y) (origin top-left, y down):
     origin, unit direction, and the distances along it of the near and far planes."""
-    view = look_at(*(np.asarray(v, dtype=np.float64)
-                     for v in (camera.position, camera.target, camera.up)))
+    view = view_matrix(camera)
     projection = projection_matrix(camera, width / height)
     # NDC y is up while pixel rows go down; reversed Z puts the near plane at depth 1.
     ndc = np.array([2 * x / width - 1, 1 - 2 * y / height, 1.0, 1.0])

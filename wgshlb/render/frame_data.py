@@ -54,6 +54,12 @@ def look_at(position: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndar
     return view
 
 
+def view_matrix(camera: Camera) -> np.ndarray:
+    """The camera's world -> view transform (look_at of its position, target and up)."""
+    return look_at(*(np.asarray(v, dtype=np.float64)
+                     for v in (camera.position, camera.target, camera.up)))
+
+
 def projection_matrix(camera: Camera, aspect: float) -> np.ndarray:
     """View -> clip with reversed Z (near at depth 1, far at 0) for float depth precision."""
     near, far = camera.near, camera.far

@@ -29,8 +29,8 @@ from wgshlb.render.frame_data import (
     frustum_planes,
     lights_record,
     lights_sent,
-    look_at,
     projection_matrix,
+    view_matrix,
 )
 from wgshlb.render.lod import levels_for, lod_mesh, projected_radii
 from wgshlb.render.stats import FrameStats
@@ -148,8 +148,7 @@ class FramePlanner:
         stats = FrameStats()
         table, answers = self._current(actors)
         camera = scene.camera
-        view = look_at(*(np.asarray(v, dtype=np.float64)
-                         for v in (camera.position, camera.target, camera.up)))
+        view = view_matrix(camera)
         projection = projection_matrix(camera, width / height)
         eye = table.centers @ view[:3, :3].T + view[:3, 3]
         planes = frustum_planes(projection)

@@ -35,10 +35,10 @@ from wgshlb.render.frame_data import (
     camera_record,
     lights_record,
     lights_sent,
-    look_at,
     model_matrices,
     normal_matrices,
     projection_matrix,
+    view_matrix,
 )
 from wgshlb.render.renderer import RenderedFrame
 from wgshlb.render.resources import UNIFORM_USAGE, MaterialCache
@@ -332,8 +332,7 @@ class RayTracer:
         trace = TraceStats()
         reflectivity = reflectivity or {}
         camera = scene.camera
-        view = look_at(*(np.asarray(v, dtype=np.float64)
-                         for v in (camera.position, camera.target, camera.up)))
+        view = view_matrix(camera)
         projection = projection_matrix(camera, width / height)
         drawn = [a for a in actors if a.visible]
         stats.actors_hidden = len(actors) - len(drawn)
@@ -422,8 +421,7 @@ class RayTracer:
         (N, 6) float64 columns t, u, v, instance, triangle (the index into the scene's
         triangle array), hit (1 or 0). No shading: what tests and benchmarks measure."""
         camera = scene.camera
-        view = look_at(*(np.asarray(v, dtype=np.float64)
-                         for v in (camera.position, camera.target, camera.up)))
+        view = view_matrix(camera)
         frame = self._prepare([a for a in actors if a.visible], view)
         self.last_frame = frame
         hits, _ = self._pass(np.ascontiguousarray(rays, np.float32), frame, [], FrameStats(),
