@@ -43,7 +43,7 @@ from wgshlb.render.frame_data import (
 from wgshlb.render.renderer import RenderedFrame
 from wgshlb.render.resources import UNIFORM_USAGE, MaterialCache
 from wgshlb.render.stats import FrameStats, FrameTimes
-from wgshlb.render.textures import TextureCache, material_layout_entries
+from wgshlb.render.textures import MaterialLayouts, TextureCache
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.bvh import Bvh, build_bvh, levels, mesh_bvh
 from wgshlb.scene.meshes import MeshData
@@ -237,7 +237,7 @@ class RayTracer:
             {"binding": bindings.resource("Shaded").binding, "visibility": _COMPUTE,
              "buffer": {"type": "read-only-storage"}}])
         self._empty_layout = self.device.create_bind_group_layout(entries=[])
-        self._material_layouts: dict[int, wgpu.GPUBindGroupLayout] = {}
+        self._material_layout = MaterialLayouts(self.device, _COMPUTE)
         self._textures = TextureCache(self.device)
         self._materials = MaterialCache(self.device, self._material_layout, self._textures)
         self._kernels: dict[str, wgpu.GPUComputePipeline] = {}  # by GLSL
@@ -274,16 +274,6 @@ class RayTracer:
 
     def __exit__(self, *exc_info: object) -> None:
         self.close()
-
-    def _material_layout(self, textures: int) -> wgpu.GPUBindGroupLayout:
-        layout = self._material_layouts.get(textures)
-        if layout is None:
-            entries = material_layout_entries(textures)
-            for entry in entries:
-                entry["visibility"] = _COMPUTE
-            layout = self._material_layouts[textures] = \
-                self.device.create_bind_group_layout(entries=entries)
-        return layout
 
     def _pipeline(self, glsl: str, layouts: list) -> wgpu.GPUComputePipeline:
         module = self.device.create_shader_module(code=glsl, label="trace_comp")

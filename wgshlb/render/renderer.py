@@ -54,7 +54,7 @@ from wgshlb.render.targets import (
     TargetPool,
     read_image,
 )
-from wgshlb.render.textures import TextureCache, material_layout_entries
+from wgshlb.render.textures import MaterialLayouts, TextureCache
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import MeshData
 from wgshlb.scene.model import Scene
@@ -168,7 +168,7 @@ class Renderer:
         ])
         self._frame_layout = frame_layout
         # The material group's layout, and so the pipeline layout, per count of textures.
-        self._material_layouts: dict[int, wgpu.GPUBindGroupLayout] = {}
+        self._material_layout = MaterialLayouts(self.device)
         self._pipeline_layouts: dict[int, wgpu.GPUPipelineLayout] = {}
         self._programs = Programs(self.device, self._pipeline_layout, isolate=isolate,
                                   background=background, compiler=compiler,
@@ -195,13 +195,6 @@ class Renderer:
         # Batched: the materials list, material stamp and program generation of the last
         # records written; a frame where none moved writes no record and asks no material.
         self._records_written: tuple[list[Material], int, int] = ([], -1, -1)
-
-    def _material_layout(self, textures: int) -> wgpu.GPUBindGroupLayout:
-        layout = self._material_layouts.get(textures)
-        if layout is None:
-            layout = self._material_layouts[textures] = self.device.create_bind_group_layout(
-                entries=material_layout_entries(textures))
-        return layout
 
     def _pipeline_layout(self, textures: int) -> wgpu.GPUPipelineLayout:
         layout = self._pipeline_layouts.get(textures)

@@ -24,18 +24,36 @@ _ADDRESS_MODES = {"repeat": "repeat", "clamp": "clamp-to-edge", "mirror": "mirro
 _TEXEL_BYTES = 4  # RGBA8
 
 
-def material_layout_entries(textures: int) -> list[dict]:
-    """The material group: its uniform block, then each texture with its sampler."""
-    entries: list[dict] = [{"binding": MATERIAL_BINDING, "visibility": wgpu.ShaderStage.FRAGMENT,
+def material_layout_entries(textures: int,
+                            visibility: int = wgpu.ShaderStage.FRAGMENT) -> list[dict]:
+    """The material group: its uniform block, then each texture with its sampler, seen by
+    the stages `visibility` names (the fragment stage; the ray tracer's compute kernels)."""
+    entries: list[dict] = [{"binding": MATERIAL_BINDING, "visibility": visibility,
                             "buffer": {"type": "uniform"}}]
     for index in range(textures):
-        entries.append({"binding": texture_binding(index),
-                        "visibility": wgpu.ShaderStage.FRAGMENT,
+        entries.append({"binding": texture_binding(index), "visibility": visibility,
                         "texture": {"sample_type": "float", "view_dimension": "2d"}})
-        entries.append({"binding": sampler_binding(index),
-                        "visibility": wgpu.ShaderStage.FRAGMENT,
+        entries.append({"binding": sampler_binding(index), "visibility": visibility,
                         "sampler": {"type": "filtering"}})
     return entries
+
+
+class MaterialLayouts:
+    """The material group's bind group layout for each count of textures, made once:
+    call it with the count."""
+
+    def __init__(self, device: wgpu.GPUDevice,
+                 visibility: int = wgpu.ShaderStage.FRAGMENT) -> None:
+        self.device = device
+        self.visibility = visibility
+        self._layouts: dict[int, wgpu.GPUBindGroupLayout] = {}
+
+    def __call__(self, textures: int) -> wgpu.GPUBindGroupLayout:
+        layout = self._layouts.get(textures)
+        if layout is None:
+            layout = self._layouts[textures] = self.device.create_bind_group_layout(
+                entries=material_layout_entries(textures, self.visibility))
+        return layout
 
 
 def _drop_image(views: dict[tuple[int, bool, bool], wgpu.GPUTextureView], watched: set[int],
