@@ -30,8 +30,10 @@ from wgshlb.glsl.bindings import (
 )
 from wgshlb.glsl.targets import GL
 from wgshlb.gpu.gl import DriverUniform, block_uniforms, gl_context, gl_functions
+from wgshlb.language.model import Shader
 from wgshlb.layout.block import member_view
 from wgshlb.material import Material
+from wgshlb.render.frame_data import ACTOR_DTYPE
 from wgshlb.render.plan import FramePlan, FramePlanner, GroupKey
 from wgshlb.render.renderer import RenderedFrame
 from wgshlb.render.stats import FrameStats, FrameTimes
@@ -70,8 +72,9 @@ class GlRenderer:
         self.context = gl_context()
         self._gl = gl_functions()
         self._programs: dict[str, _GlProgram] = {}  # by GLSL text
+        self._fragments: dict[int, tuple[Shader, str]] = {}  # id(Shader) -> (it, its GLSL)
         self._meshes: dict[str, tuple[Any, Any, int]] = {}  # key -> (vbo, ibo, indices)
-        self._textures: dict[tuple, Any] = {}  # (id(image), srgb, mipmaps, Sampling)
+        self._textures: dict[tuple, Any] = {}  # (id(image), srgb, Sampling) -> (it, image)
         self._blocks: dict[int, tuple[int, Any]] = {}  # id(material) -> (version, buffer)
         self._vertex = GL.vertex_source()
         self._planner = FramePlanner(self._material_group)
@@ -94,6 +97,7 @@ class GlRenderer:
         for _, buffer in self._blocks.values():
             buffer.release()
         self._programs.clear()
+        self._fragments.clear()
         self._meshes.clear()
         self._textures.clear()
         self._blocks.clear()
@@ -105,11 +109,18 @@ class GlRenderer:
         self.close()
 
     def _fragment(self, material: Material) -> str:
-        glsl = assemble_fragment(material.shader, GL).glsl
+        """The material's shader's GLSL, assembled once per Shader (asked for every draw):
+        the cache holds the Shader, so its id is not reused while the entry lives."""
+        shader = material.shader
+        kept = self._fragments.get(id(shader))
+        if kept is not None:
+            return kept[1]
+        glsl = assemble_fragment(shader, GL).glsl
         if self.gl_layout == "shared":
             declared = GL.dialect.resource_layout("MaterialBlock")
             glsl = glsl.replace(f"{declared} uniform {_BLOCK}", declared.replace(
                 "std140", "shared") + f" uniform {_BLOCK}", 1)
+        self._fragments[id(shader)] = (shader, glsl)
         return glsl
 
     def _program(self, material: Material) -> _GlProgram:
@@ -262,7 +273,8 @@ class GlRenderer:
         stats.frame_bytes += len(plan.camera_bytes) + len(plan.lights_bytes)
         self._camera.bind_to_uniform_block(flattened_binding("Camera"))
         self._lights.bind_to_uniform_block(flattened_binding("Lights"))
-        actors_buffer = context.buffer(plan.actor_bytes or bytes(144))
+        # A binding is never empty: one zero record when no actor is drawn.
+        actors_buffer = context.buffer(plan.actor_bytes or bytes(ACTOR_DTYPE.itemsize))
         actors_buffer.bind_to_storage_buffer(flattened_binding("Actors"))
         stats.actor_bytes += len(plan.actor_bytes)
         planned = time.perf_counter()
