@@ -283,9 +283,6 @@ def kernel_dispatch(tracer: RayTracer, rays: np.ndarray
     readback), and one that counts the hits it left."""
     import wgpu
 
-    from wgshlb.glsl import bindings
-    from wgshlb.render.resources import UNIFORM_USAGE
-
     frame = tracer.last_frame
     if frame is None:
         raise RuntimeError("no frame traced")
@@ -296,24 +293,11 @@ def kernel_dispatch(tracer: RayTracer, rays: np.ndarray
         data=np.ascontiguousarray(rays, np.float32).tobytes(), usage=storage)
     hits_buffer = device.create_buffer(size=max(32 * count, 32), usage=storage)
     colors_buffer = device.create_buffer(size=max(16 * count, 16), usage=storage)
-    params = device.create_buffer_with_data(data=frame.parameters(count, 0, False),
-                                            usage=UNIFORM_USAGE)
-    group = device.create_bind_group(layout=tracer._trace_layout, entries=[
-        *({"binding": index, "resource": {"buffer": buffer}} for index, buffer in
-          enumerate([*frame.buffers, rays_buffer, hits_buffer, colors_buffer])),
-        {"binding": bindings.resource("Trace").binding, "resource": {"buffer": params}}])
-    workgroups = -(-count // bindings.TRACE_WORKGROUP)
+    group = tracer._trace_group(frame, [rays_buffer, hits_buffer, colors_buffer],
+                                frame.parameters(count, 0, False))
 
     def dispatch() -> None:
-        encoder = device.create_command_encoder()
-        compute = encoder.begin_compute_pass()
-        compute.set_pipeline(tracer._rays_kernel)
-        compute.set_bind_group(0, tracer._frame_group)
-        compute.set_bind_group(1, tracer._empty_group)
-        compute.set_bind_group(2, group)
-        compute.dispatch_workgroups(workgroups)
-        compute.end()
-        device.queue.submit([encoder.finish()])
+        tracer._dispatch_rays(group, count)
         # Waits for the work before it (on_submitted_work_done_sync fails with this
         # wgpu-native): a 32-byte readback.
         device.queue.read_buffer(hits_buffer, 0, 32)
@@ -722,13 +706,11 @@ def frame_table(cases: list[Case], device: wgpu.GPUDevice, frames: int) -> None:
         if session is None:
             continue
         width, height = case.size
-        reflectivity = {id(session.materials[name]): spec.reflectivity
-                        for name, spec in session.scene.materials.items()
-                        if name in session.materials and spec.reflectivity}
+        full.reflectivity = session.reflectivity()
         where = (case.scene, case.actors, width, height)
         raster, traced, shaded = interleaved_medians(
             [partial(renderer.render, *where), partial(primary.render, *where),
-             partial(full.render, *where, reflectivity=reflectivity)], frames)
+             partial(full.render, *where)], frames)
         stats = full.last_stats
         print(f"{case.name:>10} {width:>4}x{height:<4} | {raster * 1000:>9.1f} | "
               f"{traced * 1000:>10.1f} {traced / raster:>8.1f} | {shaded * 1000:>8.1f} "

@@ -217,8 +217,9 @@ def test_a_mirror_shows_what_its_reflected_rays_hit() -> None:
     camera = Camera(fov=50.0, position=(0.0, 3.0, 5.0), target=(0.0, 0.5, 0.0))
     scene = Scene(camera=camera, background=(0.0, 0.0, 0.0, 1.0))
     size = 72
-    with RayTracer(isolate=False, bounces=1, shadows=False) as mirrors:
-        image = mirrors.render(scene, actors, size, size, reflectivity={id(mirror): 1.0}).image
+    with RayTracer(isolate=False, bounces=1, shadows=False,
+                   reflectivity={id(mirror): 1.0}) as mirrors:
+        image = mirrors.render(scene, actors, size, size).image
     triangles, owners = world_triangles(actors)
     origins, directions = pixel_rays(camera, size)
     t, first = cast(origins, directions, triangles)
@@ -338,9 +339,9 @@ def test_render_raytrace_outputs_and_refusals(tmp_path: Path) -> None:
     assert int(rows["instances"]) == 4 and "no NaN or Inf" in done.stdout
     image = np.load(tmp_path / "t.npy")
     session = Session.open(ROOT / "assets/scenes/raytrace.toml")
-    reflectivity = {id(session.materials["floor"]): 0.35}
-    with RayTracer(isolate=False, bounces=2) as tracer:
-        expected = tracer.render(session.scene, session.actors, 96, 40, 4, reflectivity).image
+    assert session.reflectivity() == {id(session.materials["floor"]): 0.35}
+    with RayTracer(isolate=False, bounces=2, reflectivity=session.reflectivity()) as tracer:
+        expected = tracer.render(session.scene, session.actors, 96, 40, 4).image
     assert np.abs(image - expected).max() <= 1e-6  # the command is the tracer
     for extra, message in ((["--backend", "gl"], "takes no --backend gl"),
                            (["--bounces", "-1"], "--bounces must be at least 0")):

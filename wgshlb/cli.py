@@ -32,8 +32,7 @@ from wgshlb.render.gl_renderer import GL_LAYOUTS, GlBackendError, GlRenderer
 from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
 from wgshlb.render.raytracer import RayTracer, RayTracerError
-from wgshlb.render.renderer import BINDINGS, FrameStats, RenderedFrame, Renderer
-from wgshlb.scene.model import Scene
+from wgshlb.render.renderer import BINDINGS, FrameSource, FrameStats, RenderedFrame, Renderer
 from wgshlb.session import Session
 from wgshlb.texture.texture import default_problems
 
@@ -289,7 +288,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
         raise UsageError(f"-o and --float name the same file {args.output}")
 
 
-def _timed_frames(renderer: Renderer, session: Session, width: int, height: int,
+def _timed_frames(renderer: FrameSource, session: Session, width: int, height: int,
                   args: argparse.Namespace) -> list[tuple[str, float]]:
     """--frames N: N more frames after the first (the warm-up); the medians of their
     whole time and of each phase, in milliseconds (gpu: waiting for the GPU and copying
@@ -384,17 +383,12 @@ def _render_traced(args: argparse.Namespace, session: Session, cache: ParseCache
                 for d in TRACE.check(shader)]
     if problems:  # derivatives, discard, gl_FragCoord: at their lines
         raise DiagnosticError(problems)
-    reflectivity = {id(session.materials[name]): spec.reflectivity
-                    for name, spec in session.scene.materials.items()
-                    if name in session.materials and spec.reflectivity}
-    with RayTracer(shadows=not args.no_shadows, bounces=args.bounces) as tracer:
-        def draw(scene: Scene, actors: list, w: int, h: int, msaa: int = 1) -> object:
-            return tracer.render(scene, actors, w, h, msaa, reflectivity)
-
-        frame = draw(session.scene, session.actors, width, height, args.msaa)
+    with RayTracer(shadows=not args.no_shadows, bounces=args.bounces,
+                   reflectivity=session.reflectivity()) as tracer:
+        frame = tracer.render(session.scene, session.actors, width, height, args.msaa)
         traced = tracer.last_stats  # of the whole frame (--check-nan draws parts)
-        timings = _timed_frames(_Drawer(draw), session, width, height, args)
-        reports = (check_non_finite(_Drawer(draw), session.scene, session.actors,
+        timings = _timed_frames(tracer, session, width, height, args)
+        reports = (check_non_finite(tracer, session.scene, session.actors,
                                     session.materials, width, height)
                    if args.check_nan else [])
     if args.stats:
@@ -404,13 +398,6 @@ def _render_traced(args: argparse.Namespace, session: Session, cache: ParseCache
                             ("bvh nodes", traced.bvh_nodes)):
             print(f"  {name:<20} {value}")
     return _write_render(args, cache, frame, timings, reports, width, height)
-
-
-class _Drawer:
-    """A render function as the object --frames and --check-nan draw with."""
-
-    def __init__(self, draw: Callable) -> None:
-        self.render = draw
 
 
 def _write_render(args: argparse.Namespace, cache: ParseCache | None, frame: RenderedFrame,

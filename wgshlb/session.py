@@ -779,6 +779,13 @@ class Session:
         spec.values = self._spec_values(material, previous, changed, written)
         spec.shader = material.shader.name
 
+    def reflectivity(self) -> dict[int, float]:
+        """id(Material) -> its scene entry's `trace = { reflectivity = R }`, for the
+        materials that reflect: what the ray tracer blends their mirror images by."""
+        return {id(self.materials[name]): spec.reflectivity
+                for name, spec in self.scene.materials.items()
+                if name in self.materials and spec.reflectivity}
+
     # --- reloading shader files ---
 
     def shader_files(self) -> list[Path]:

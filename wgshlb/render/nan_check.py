@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wgshlb.material import Material
-from wgshlb.render.renderer import Renderer
+from wgshlb.render.renderer import FrameSource
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.model import Scene
 
@@ -31,7 +31,7 @@ def non_finite_pixels(image: np.ndarray) -> np.ndarray:
     return ~np.isfinite(image).all(axis=-1)
 
 
-def check_non_finite(renderer: Renderer, scene: Scene, actors: list[RenderActor],
+def check_non_finite(renderer: FrameSource, scene: Scene, actors: list[RenderActor],
                      materials: dict[str, Material], width: int,
                      height: int) -> list[NonFiniteReport]:
     """Draw each material's actors alone, so that every material's own NaN shows, even

@@ -212,11 +212,15 @@ class RayTracer:
 
     def __init__(self, device: wgpu.GPUDevice | None = None, shadows: bool = True,
                  bounces: int = 1, isolate: bool = True,
-                 compiler: IsolatedCompiler | None = None) -> None:
+                 compiler: IsolatedCompiler | None = None,
+                 reflectivity: Mapping[int, float] | None = None) -> None:
+        """`reflectivity`: id(Material) -> R in 0..1, for the materials that reflect
+        (Session.reflectivity); others do not."""
         if bounces < 0:
             raise RayTracerError(f"bounces must be at least 0, got {bounces}")
         self.device = device or request_device()
         self.shadows, self.bounces = shadows, bounces
+        self.reflectivity = dict(reflectivity or {})
         self._compiler = compiler
         self._own_compiler = compiler is None and isolate
         self._isolate = isolate
@@ -313,14 +317,11 @@ class RayTracer:
         return self.device.create_buffer_with_data(data=raw, usage=_STORAGE)
 
     def render(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
-               msaa: int = 1, reflectivity: Mapping[int, float] | None = None) -> RenderedFrame:
-        """`reflectivity`: id(Material) -> R in 0..1, for the materials that reflect."""
+               msaa: int = 1) -> RenderedFrame:
         if msaa not in SAMPLE_OFFSETS:
             raise RayTracerError(f"msaa must be 1 or 4, got {msaa}")
-        start = time.perf_counter()
         stats = FrameStats()
         trace = TraceStats()
-        reflectivity = reflectivity or {}
         camera = scene.camera
         view = view_matrix(camera)
         projection = projection_matrix(camera, width / height)
@@ -334,7 +335,7 @@ class RayTracer:
             frame.width, frame.height, frame.samples = width, height, msaa
             frame.projection, frame.near_far = projection, (camera.near, camera.far)
             frame.background = scene.background
-            colors = self._trace_frame(scene, frame, reflectivity, stats, trace)
+            colors = self._trace_frame(scene, frame, stats, trace)
         else:
             colors = np.broadcast_to(np.asarray(scene.background, np.float32),
                                      (width * height * msaa, 4))
@@ -342,7 +343,6 @@ class RayTracer:
             colors.reshape(height, width, msaa, 4).mean(axis=2, dtype=np.float64)
         stats.actors_drawn = len(drawn)
         stats.lights_sent = len(lights_sent(scene))
-        trace.times["total"] = time.perf_counter() - start
         self.last_stats = trace
         return RenderedFrame(image.astype(np.float32), stats,
                              FrameTimes(update=trace.times.get("build", 0.0),
@@ -418,14 +418,14 @@ class RayTracer:
                              read_hits=True)
         return hits[:, [0, 1, 2, 4, 5, 6]].astype(np.float64)
 
-    def _trace_frame(self, scene: Scene, frame: _Frame, reflectivity: Mapping[int, float],
-                     stats: FrameStats, trace: TraceStats) -> np.ndarray:
+    def _trace_frame(self, scene: Scene, frame: _Frame, stats: FrameStats,
+                     trace: TraceStats) -> np.ndarray:
         """Each camera ray's color, its reflections (bounces) blended in."""
         instances, materials = frame.instances, frame.materials
         trace.instances, trace.triangles = len(instances), len(frame.meshes.triangles)
         trace.bvh_nodes = frame.node_count
         trace.times["build"] = frame.build_seconds
-        slot_reflect = np.array([reflectivity.get(id(m), 0.0) for m in materials])
+        slot_reflect = np.array([self.reflectivity.get(id(m), 0.0) for m in materials])
         reflects = self.bounces > 0 and bool((slot_reflect > 0).any())
         # A ray's color: sum over its bounces k of W_k (1 - R_k) c_k, with R_k the
         # reflectivity of what the k-th ray hit (0 at the last bounce, and for a miss),
@@ -480,12 +480,33 @@ class RayTracer:
             self.device.queue.write_buffer(rays_buffer, 0, np.ascontiguousarray(rays).tobytes())
         hits_buffer = self._scratch("hits", 32 * count)
         colors_buffer = self._scratch("colors", 16 * count)
-        params = self.device.create_buffer_with_data(data=frame.parameters(
-            count, int(self.shadows), rays is None), usage=UNIFORM_USAGE)
-        group = self.device.create_bind_group(layout=self._trace_layout, entries=[
+        group = self._trace_group(frame, [rays_buffer, hits_buffer, colors_buffer],
+                                  frame.parameters(count, int(self.shadows), rays is None))
+        self._dispatch_rays(group, count)
+        words = np.frombuffer(self.device.queue.read_buffer(hits_buffer, 0, 32 * count),
+                              np.uint32).reshape(count, 8)
+        if materials:
+            self._shade(words, materials, group, stats)
+        hits = None
+        if read_hits:
+            hits = words.view(np.float32).copy()
+            hits[:, 4:8] = words[:, 4:8].astype(np.float32)
+        shaded = np.frombuffer(self.device.queue.read_buffer(colors_buffer, 0, 16 * count),
+                               np.float32)
+        return hits, shaded.reshape(count, 4)
+
+    def _trace_group(self, frame: _Frame, passes: list[wgpu.GPUBuffer],
+                     parameters: bytes) -> wgpu.GPUBindGroup:
+        """The trace group of a pass: the frame's scene, the pass's rays, hits and colors
+        buffers, and its Trace block."""
+        params = self.device.create_buffer_with_data(data=parameters, usage=UNIFORM_USAGE)
+        return self.device.create_bind_group(layout=self._trace_layout, entries=[
             *({"binding": index, "resource": {"buffer": buffer}} for index, buffer in
-              enumerate([*frame.buffers, rays_buffer, hits_buffer, colors_buffer])),
+              enumerate([*frame.buffers, *passes])),
             {"binding": bindings.resource("Trace").binding, "resource": {"buffer": params}}])
+
+    def _dispatch_rays(self, group: wgpu.GPUBindGroup, count: int) -> None:
+        """Submit the trace kernel over `count` rays (waits for nothing)."""
         workgroups = -(-count // bindings.TRACE_WORKGROUP)
         if workgroups > 65535:
             raise RayTracerError(f"{count} rays are more than one dispatch takes: use a "
@@ -499,17 +520,6 @@ class RayTracer:
         compute.dispatch_workgroups(workgroups)
         compute.end()
         self.device.queue.submit([encoder.finish()])
-        words = np.frombuffer(self.device.queue.read_buffer(hits_buffer, 0, 32 * count),
-                              np.uint32).reshape(count, 8)
-        if materials:
-            self._shade(words, materials, group, stats)
-        hits = None
-        if read_hits:
-            hits = words.view(np.float32).copy()
-            hits[:, 4:8] = words[:, 4:8].astype(np.float32)
-        shaded = np.frombuffer(self.device.queue.read_buffer(colors_buffer, 0, 16 * count),
-                               np.float32)
-        return hits, shaded.reshape(count, 4)
 
     def _shade(self, words: np.ndarray, materials: list[Material], group: wgpu.GPUBindGroup,
                stats: FrameStats) -> None:

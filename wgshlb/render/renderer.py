@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 import wgpu
@@ -61,7 +62,8 @@ from wgshlb.scene.model import Scene
 
 __all__ = [
     "MSAA_FORMAT", "OFFSCREEN_FORMAT", "DrawCommand", "DrawnFrame", "FramePlan", "FrameStats",
-    "FrameTarget", "FrameTimes", "GpuMaterial", "GpuMesh", "RenderedFrame", "Renderer", "Run",
+    "FrameSource", "FrameTarget", "FrameTimes", "GpuMaterial", "GpuMesh", "RenderedFrame",
+    "Renderer", "Run",
     "encode_draws",
 ]
 
@@ -129,6 +131,14 @@ class RenderedFrame:
     image: np.ndarray  # (H, W, 4) float32, the shaders' outputs
     stats: FrameStats = field(default_factory=FrameStats)
     times: FrameTimes = field(default_factory=FrameTimes)
+
+
+class FrameSource(Protocol):
+    """What draws a whole frame offscreen and reads it back: the Renderer, the GL
+    backend, the ray tracer; what --frames and --check-nan draw with."""
+
+    def render(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
+               msaa: int = 1) -> RenderedFrame: ...
 
 
 class Renderer:
