@@ -35,13 +35,12 @@ import json
 import math
 import os
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from peer_venv import ensure_venv, last_line
+from peer_venv import ensure_venv, run_worker
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = Path(__file__).resolve()
@@ -81,22 +80,11 @@ def pygfx_frame_times(counts: list[int], frames: int, size: int
         python = ensure_pygfx_venv()
         if isinstance(python, str):
             return python
-        command = [str(python), str(SCRIPT), "--worker", "--counts", *map(str, counts),
-                   "--frames", str(frames), "--size", str(size)]
-        env = dict(os.environ)
-        env.pop("PYTHONPATH", None)  # keep the project's venv out of the worker
-        try:
-            done = subprocess.run(command, capture_output=True, text=True, env=env,
-                                  timeout=WORKER_TIMEOUT_S, check=False)
-        except subprocess.TimeoutExpired:
-            return f"the pygfx worker ran past {WORKER_TIMEOUT_S} s."
-        lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
-        if not lines:
-            return (f"the pygfx worker exited {done.returncode} without a result: "
-                    f"{last_line(done.stderr)}.")
-        report = json.loads(lines[-1])
-        if not report.get("ok"):
-            return str(report.get("error", "the pygfx worker failed."))
+        report = run_worker("pygfx", [str(python), str(SCRIPT), "--worker", "--counts",
+                                      *map(str, counts), "--frames", str(frames), "--size",
+                                      str(size)], WORKER_TIMEOUT_S)
+        if isinstance(report, str):
+            return report
         _last_info.clear()
         _last_info.update({key: value for key, value in report.items() if key != "results"})
         return {int(count): {mode: float(seconds) for mode, seconds in modes.items()}

@@ -69,7 +69,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from peer_venv import ensure_venv, last_line
+from peer_venv import ensure_venv, run_worker
 
 if TYPE_CHECKING:
     import wgpu
@@ -112,22 +112,8 @@ def run_embree(jobs: list[dict[str, Any]], workdir: Path) -> dict[str, Any] | st
             return python
         manifest = workdir / f"jobs{len(list(workdir.glob('jobs*.json')))}.json"
         manifest.write_text(json.dumps({"jobs": jobs}))
-        env = dict(os.environ)
-        env.pop("PYTHONPATH", None)
-        try:
-            done = subprocess.run([str(python), str(SCRIPT), "--embree-worker", str(manifest)],
-                                  capture_output=True, text=True, env=env,
-                                  timeout=WORKER_TIMEOUT_S, check=False)
-        except subprocess.TimeoutExpired:
-            return f"the Embree worker ran past {WORKER_TIMEOUT_S} s."
-        lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
-        if not lines:
-            return (f"the Embree worker exited {done.returncode} without a result: "
-                    f"{last_line(done.stderr)}.")
-        report = json.loads(lines[-1])
-        if not report.get("ok"):
-            return str(report.get("error", "the Embree worker failed."))
-        return report
+        return run_worker("Embree", [str(python), str(SCRIPT), "--embree-worker",
+                                     str(manifest)], WORKER_TIMEOUT_S)
     except Exception as error:  # a bench reports, never stops
         return f"Embree could not be measured: {type(error).__name__}: {error}."
 

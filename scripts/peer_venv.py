@@ -5,6 +5,8 @@ why there is none (a benchmark reports it and goes on)."""
 
 from __future__ import annotations
 
+import json
+import os
 import shutil
 import subprocess
 import sys
@@ -66,3 +68,23 @@ def ensure_venv(name: str, packages: list[str], modules: str,
         return f"{packages[0]} was installed but cannot be imported in the {name} venv."
     log(f"installed {' and '.join(packages)} in {time.perf_counter() - start:.0f} s")
     return python
+
+
+def run_worker(name: str, command: list[str], timeout: float) -> dict | str:
+    """Run a worker in a peer's venv (the project's PYTHONPATH kept out): the last JSON
+    line it printed, when that says `"ok": true`; else why not."""
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, env=env,
+                              timeout=timeout, check=False)
+    except subprocess.TimeoutExpired:
+        return f"the {name} worker ran past {timeout:g} s."
+    lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
+    if not lines:
+        return (f"the {name} worker exited {done.returncode} without a result: "
+                f"{last_line(done.stderr)}.")
+    report = json.loads(lines[-1])
+    if not report.get("ok"):
+        return str(report.get("error", f"the {name} worker failed."))
+    return report
