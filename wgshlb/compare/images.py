@@ -1,6 +1,7 @@
 """`wgshlb compare SCENE`: the same scene through Vulkan (wgpu) and OpenGL, the whole frame
-and each material's actors alone (as --check-nan draws them, so a material hidden
-behind another still shows its own difference), with a heat map of the difference."""
+and each material's actors alone (nan_check.each_material_alone, as --check-nan draws
+them, so a material hidden behind another still shows its own difference), with a heat
+map of the difference."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 
 from wgshlb.material import Material
 from wgshlb.render.gl_renderer import GlRenderer
+from wgshlb.render.nan_check import each_material_alone
 from wgshlb.render.renderer import Renderer
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.model import Scene
@@ -65,7 +67,6 @@ def compare_backends(scene: Scene, actors: list[RenderActor], materials: dict[st
 
         whole = both(actors)
         found = {}
-        for material in dict.fromkeys(a.material for a in actors if a.visible):
-            own = [a for a in actors if a.material is material]
+        for material, own in each_material_alone(actors):
             found[names.get(id(material), material.shader.name)] = difference(*both(own))
     return BackendComparison(difference(*whole), found, heat_map(*whole))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,14 @@ def non_finite_pixels(image: np.ndarray) -> np.ndarray:
     return ~np.isfinite(image).all(axis=-1)
 
 
+def each_material_alone(actors: list[RenderActor]) -> Iterator[tuple[Material,
+                                                                    list[RenderActor]]]:
+    """Each material in view, in order, with its actors only: drawn so, a material's own
+    output shows even where another actor hides it in the full frame."""
+    for material in dict.fromkeys(a.material for a in actors if a.visible):
+        yield material, [a for a in actors if a.material is material]
+
+
 def check_non_finite(renderer: FrameSource, scene: Scene, actors: list[RenderActor],
                      materials: dict[str, Material], width: int,
                      height: int) -> list[NonFiniteReport]:
@@ -38,8 +47,7 @@ def check_non_finite(renderer: FrameSource, scene: Scene, actors: list[RenderAct
     where another actor hides it in the full frame."""
     names = {id(m): name for name, m in materials.items()}
     reports = []
-    for material in dict.fromkeys(a.material for a in actors if a.visible):
-        own = [a for a in actors if a.material is material]
+    for material, own in each_material_alone(actors):
         bad = non_finite_pixels(renderer.render(scene, own, width, height).image)
         if bad.any():
             ys, xs = np.nonzero(bad)
