@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from wgshlb.compare.blocks import Block, Cell, Row
-from wgshlb.glsl.assemble import converted_name, material_declarations
+from wgshlb.glsl.assemble import block_member, converted_name, material_declarations
 from wgshlb.glsl.targets import GL, VULKAN
 from wgshlb.gpu.gl import GlUnavailable, block_uniforms, gl_context
 
@@ -46,9 +46,7 @@ def _block_text(block: Block, rules: str, target_is_gl: bool) -> str:
     """The block's declaration (with the frame blocks' struct) under `rules`."""
     target = GL if target_is_gl else VULKAN
     if block.shader is not None:
-        members = "".join(f"    {m.glsl_type.partition('[')[0]} {m.name}"
-                          f"{'[' + m.glsl_type.partition('[')[2] if '[' in m.glsl_type else ''};\n"
-                          for m in target.layout(block.shader.properties).members)
+        members = "".join(block_member(m) for m in target.layout(block.shader.properties).members)
         return f"layout({rules}) uniform {block.name} {{\n{members}}} material;\n"
     text = target.expand("frame_blocks.glsl")
     start = text.index("struct Light") if block.kind == "lights" else \

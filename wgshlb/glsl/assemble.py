@@ -116,7 +116,8 @@ def texture_names(name: str) -> tuple[str, str]:
     return f"wgshlb_texture_{name}", f"wgshlb_sampler_{name}"
 
 
-def _block_member(member: MemberLayout) -> str:
+def block_member(member: MemberLayout) -> str:
+    """A member's declaration line in a block: `    float fa[3];` (its declared type)."""
     base, _, count = member.glsl_type.partition("[")
     return f"    {base} {member.name}{'[' + count if count else ''};\n"
 
@@ -164,7 +165,7 @@ def _member_lines(members: Callable[[AssembledShader], list[MemberLayout]],
 
 _MATERIAL_INSERTS: dict[str, Inserter] = {
     "block_members": _member_lines(lambda assembled: list(assembled.layout.members),
-                                   _block_member),
+                                   block_member),
     "converted_globals": _member_lines(_converted, _converted_global),
     "loads": _member_lines(_converted, _load),
 }
