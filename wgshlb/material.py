@@ -30,6 +30,9 @@ rule of `wgshlb.language.values`.
   like a value (`m["albedoMap"] = "brick.png"`, a table of settings, an array, a Texture;
   paths relative to the working folder) by the rule of wgshlb.texture.texture. They have
   no range; shader switches keep and park them by name and type like values.
+- `Material(shader, root)`: every image file the Material opens (its shaders' default
+  images, at creation and on each switch, and the paths written to it) must resolve
+  inside `root`; one outside is refused before it is opened.
 """
 
 from __future__ import annotations
@@ -120,8 +123,10 @@ class Material:
     uploads the buffer only when it differs from what the GPU has, and `stamp` says when
     (wgshlb.changes), so a frame that changed no material asks none of them."""
 
-    def __init__(self, shader: Shader) -> None:
-        """Raises MaterialValueError when a default image of `shader` cannot be used."""
+    def __init__(self, shader: Shader, root: Path | None = None) -> None:
+        """Raises MaterialValueError when a default image of `shader` cannot be used (one
+        outside `root`, when given, is not opened)."""
+        self.root = root
         self.version = 0
         self.stamp = CHANGES.stamp()
         self._parked: dict[ParkKey, np.ndarray | Texture] = {}
@@ -133,12 +138,11 @@ class Material:
         self.version += 1
         self.stamp = CHANGES.stamp()
 
-    @staticmethod
-    def _default_textures(shader: Shader) -> dict[str, Texture]:
+    def _default_textures(self, shader: Shader) -> dict[str, Texture]:
         textures = {}
         for prop in shader.textures:
             try:
-                textures[prop.name] = default_texture(shader, prop)
+                textures[prop.name] = default_texture(shader, prop, self.root)
             except TextureValueError as error:
                 raise MaterialValueError(prop.name, str(error)) from None
         return textures
@@ -177,7 +181,7 @@ class Material:
 
     def _texture(self, name: str, value: object) -> Texture:
         try:
-            return texture_value(value, self._textures[name], Path.cwd())
+            return texture_value(value, self._textures[name], Path.cwd(), self.root)
         except TextureValueError as error:
             raise MaterialValueError(name, str(error)) from None
 

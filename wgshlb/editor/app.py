@@ -201,7 +201,7 @@ class Editor:
     @staticmethod
     def default_value(material: Material, name: str) -> object:
         """A property's default, for its reset button."""
-        return Material(material.shader)[name]
+        return Material(material.shader, material.root)[name]
 
     def mark(self, key: str) -> None:
         """Remember where the last widget was drawn, under `key`."""

@@ -22,6 +22,7 @@ from wgshlb.texture.texture import Sampling, Texture
 
 _ADDRESS_MODES = {"repeat": "repeat", "clamp": "clamp-to-edge", "mirror": "mirror-repeat"}
 _TEXEL_BYTES = 4  # RGBA8
+_UPLOAD_BYTES = 4 * 1024 * 1024  # texel bytes written to the queue at a time
 
 
 def material_layout_entries(textures: int,
@@ -106,14 +107,26 @@ class TextureCache:
             format="rgba8unorm-srgb" if srgb else "rgba8unorm",
             usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
             label=image.source)
+        staged = 0
         for level, pixels in enumerate(levels):
             height, width = pixels.shape[:2]
-            data = np.ascontiguousarray(pixels[::-1])  # bottom row first: OpenGL's (0, 0)
-            self.device.queue.write_texture(
-                {"texture": texture, "mip_level": level, "origin": (0, 0, 0)}, data,
-                {"offset": 0, "bytes_per_row": width * _TEXEL_BYTES, "rows_per_image": height},
-                (width, height, 1))
-            stats.texture_bytes += data.nbytes
+            rows = max(1, _UPLOAD_BYTES // (width * _TEXEL_BYTES))
+            for top in range(0, height, rows):
+                bottom = min(height, top + rows)
+                # Bottom row first (OpenGL's (0, 0)), a band at a time: a flipped copy of
+                # a whole level would double the memory of a large image's upload.
+                data = np.ascontiguousarray(pixels[top:bottom][::-1])
+                self.device.queue.write_texture(
+                    {"texture": texture, "mip_level": level, "origin": (0, height - bottom, 0)},
+                    data, {"offset": 0, "bytes_per_row": width * _TEXEL_BYTES,
+                           "rows_per_image": bottom - top}, (width, bottom - top, 1))
+                stats.texture_bytes += data.nbytes
+                staged += data.nbytes
+                if staged >= _UPLOAD_BYTES:
+                    # wgpu keeps written data in a staging buffer until the next submit
+                    # (host memory on lavapipe): without one, a whole chain waits there.
+                    self.device.queue.submit([])
+                    staged = 0
         stats.textures_uploaded += 1
         return texture.create_view()
 

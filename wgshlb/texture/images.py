@@ -1,12 +1,19 @@
 """Images for texture properties: files decoded by Pillow, solid colors and arrays, each an
 RGBA8 picture whose row 0 is its top row, plus the mip chain the renderer uploads.
 
-Files: any mode Pillow opens becomes RGBA8 (the first frame of an animation; EXIF
-orientation is not applied, the rows are as stored). Gray wider than 8 bit (I;16, and I as
-16-bit data, as Pillow's PPM/PGM reader gives it) is scaled by 255/65535 and rounded;
+Files: only the formats of DECODED_FORMATS are decoded, told by the file's content (Pillow's
+`formats=`), never by its name: Pillow's EPS reader runs Ghostscript, and other readers
+parse rare formats. Any mode those give becomes RGBA8 (the first frame of an animation;
+EXIF orientation is not applied, the rows are as stored). Gray wider than 8 bit (I;16, and
+I as 16-bit data, as Pillow's PPM/PGM reader gives it) is scaled by 255/65535 and rounded;
 16-bit RGB(A)/LA PNGs come from Pillow already reduced to their high byte (within 1 of
 that); F (float) is taken as 0..1, like float arrays. Sizes are checked before the pixels
 are decoded, and every failure is one ImageError sentence that names the path.
+
+Memory: the decoded picture is converted to RGBA8 in bands of rows, straight into the
+Image's array, and the file's bytes are let go once decoded; mip levels are made in bands
+too (see mip_chain). So one image costs its Pillow picture and its RGBA8 array at the peak
+of a load, and its RGBA8 chain and a few MiB of float64 bands while the chain is made.
 
 Loaded files are cached by what identifies their content on disk (real path, mtime, size,
 inode), in an LRU bounded by pixel bytes, so a scene that names one image many times, or
@@ -23,9 +30,10 @@ import os
 import threading
 import warnings
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import PIL.Image
@@ -33,6 +41,7 @@ import PIL.Image
 from wgshlb import files
 
 __all__ = [
+    "DECODED_FORMATS",
     "MAX_IMAGE_SIDE",
     "Image",
     "ImageError",
@@ -41,6 +50,7 @@ __all__ = [
     "linear_to_srgb",
     "load_image",
     "mip_chain",
+    "mip_chain_bytes",
     "mip_level_count",
     "solid_image",
     "srgb_to_linear",
@@ -49,6 +59,16 @@ __all__ = [
 # WebGPU's default maxTextureDimension2D: the limit of the device wgshlb creates (it asks
 # for no higher limits), so a larger image could never be uploaded.
 MAX_IMAGE_SIDE = 8192
+
+# The formats decoded, by Pillow's names: raster formats it decodes itself, in process,
+# with no other program (its EPS reader runs Ghostscript) and each told by magic bytes.
+# PNG and JPEG are what textures usually are; BMP, GIF, TIFF (libtiff, linked into
+# Pillow) and PPM (PBM/PGM/PPM) are kept for the modes they carry (16-bit gray PGM, float
+# and CMYK TIFF). TGA is left out: it has no magic bytes, so any file could pass for one.
+DECODED_FORMATS = ("PNG", "JPEG", "BMP", "GIF", "TIFF", "PPM")
+_PREFIX = 16  # the bytes Pillow's format checks look at
+
+_BAND_BYTES = 4 * files.MIB  # RGBA8 bytes converted at a time
 
 _CACHE_BYTES = 1024 * files.MIB  # pixel bytes the file cache keeps at most
 _SOLID_CACHE = 256  # solid colors kept (each is 4 bytes)
@@ -141,10 +161,14 @@ def _remember(real: str, image: Image) -> None:
             _cache_bytes -= oldest.pixels.nbytes
 
 
-def load_image(path: Path, shown: str | None = None) -> Image:
+def load_image(path: Path, shown: str | None = None,
+               reserve: Callable[[str, int], None] | None = None) -> Image:
     """The image in the file at `path`; `shown` is how messages name it (default the path).
     A file already loaded, unchanged since, gives the same Image (with the `source` of its
-    first load). Raises ImageError."""
+    first load). `reserve(shown, bytes)` is called with the bytes of the image's RGBA8 mip
+    chain once the header gives its size and before any pixel is decoded (for an image
+    the cache gives, before it is given: a load that uses it holds it too); should it
+    raise, nothing is decoded and its exception propagates. Raises ImageError."""
     name = shown if shown is not None else str(path)
     try:
         # The key comes from a stat before the read: should the file change meanwhile, the
@@ -157,29 +181,32 @@ def load_image(path: Path, shown: str | None = None) -> Image:
     key = ("file", real, info.st_mtime_ns, info.st_size, info.st_ino)
     image = _cached(real, key)
     if image is not None:
+        if reserve is not None:
+            reserve(name, mip_chain_bytes(image.width, image.height))
         return image
     try:
         data = files.read_input(path, files.IMAGE_LIMIT)
     except files.ReadError as error:
         raise ImageError(f"cannot read image {name}: {error.reason}") from None
-    image = Image(_decode(data, name), name, key)
+    if not data:
+        raise ImageError(f"cannot read image {name}: the file is empty")
+    stream = io.BytesIO(data)  # shares the bytes; closing it after the decode frees them
+    del data
+    image = Image(_decode(stream, name, reserve), name, key)
     _remember(real, image)
     return image
 
 
-def _decode(data: bytes, name: str) -> np.ndarray:
-    if not data:
-        raise ImageError(f"cannot read image {name}: the file is empty")
+def _decode(stream: io.BytesIO, name: str,
+            reserve: Callable[[str, int], None] | None) -> np.ndarray:
     with _decode_lock, warnings.catch_warnings():
         # Pillow warns of what it decodes anyway (DecompressionBombWarning, odd metadata);
         # the image either decodes or fails with an ImageError, so its warnings are noise.
         warnings.simplefilter("ignore")
         try:
-            picture = PIL.Image.open(io.BytesIO(data))
+            picture = PIL.Image.open(stream, formats=DECODED_FORMATS)
         except PIL.UnidentifiedImageError:
-            # Pillow's text names the BytesIO object, not the file.
-            raise ImageError(f"cannot read image {name}: not an image Pillow can read "
-                             f"(cannot identify image file)") from None
+            raise ImageError(f"cannot read image {name}: {_unidentified(stream)}") from None
         except PIL.Image.DecompressionBombError as error:
             # Raised past 2 * MAX_IMAGE_PIXELS pixels, far more than 8192 x 8192.
             raise ImageError(f"cannot read image {name}: too large to decode ({error})"
@@ -191,11 +218,36 @@ def _decode(data: bytes, name: str) -> np.ndarray:
             problem = _size_problem(*picture.size)  # from the header: nothing decoded yet
             if problem is not None:
                 raise ImageError(f"cannot read image {name}: {problem}")
+            if reserve is not None:
+                reserve(name, mip_chain_bytes(*picture.size))
             try:
+                picture.load()
+                stream.close()  # the file's bytes: Pillow has what it needs
                 return _rgba(picture)
             except Exception as error:  # Pillow's decoders raise OSError, ValueError, ...
                 raise ImageError(f"cannot read image {name}: its {picture.format} data "
                                  f"cannot be decoded ({_text(error)})") from None
+
+
+def _unidentified(stream: io.BytesIO) -> str:
+    """Why a file none of DECODED_FORMATS opens is refused: the format Pillow's checks of
+    its first bytes name (only those checks run: no other reader parses it), if any."""
+    stream.seek(0)
+    prefix = stream.read(_PREFIX)
+    PIL.Image.init()  # every plugin registered, so that any format can be named
+    for format_id in PIL.Image.ID:
+        accept = PIL.Image.OPEN[format_id][1]
+        if format_id in DECODED_FORMATS or accept is None:
+            continue
+        try:
+            named = accept(prefix)
+        except Exception:  # a check that reads past a short file's end names nothing
+            continue
+        if named:
+            return (f"its format ({format_id}) is not one wgshlb decodes "
+                    f"({', '.join(DECODED_FORMATS)})")
+    # Pillow's text names the BytesIO object, not the file.
+    return "not an image Pillow can read (cannot identify image file)"
 
 
 def _text(error: Exception) -> str:
@@ -203,11 +255,24 @@ def _text(error: Exception) -> str:
 
 
 def _rgba(picture: PIL.Image.Image) -> np.ndarray:
-    """The first frame (where Pillow's open leaves an animation) as RGBA8."""
+    """The first frame (where Pillow's open leaves an animation) as RGBA8, converted a
+    band of rows at a time into the one array kept: a whole-picture conversion would hold
+    the converted picture, its bytes and their array at once."""
+    width, height = picture.size
+    pixels = np.empty((height, width, 4), np.uint8)
+    rows = max(1, _BAND_BYTES // (4 * width))
+    for top in range(0, height, rows):
+        bottom = min(height, top + rows)
+        # A crop keeps the mode, palette and info (a transparency key) of the picture.
+        pixels[top:bottom] = _band_rgba(picture.crop((0, top, width, bottom)))
+    return _frozen(pixels)
+
+
+def _band_rgba(picture: PIL.Image.Image) -> np.ndarray:
     mode = picture.mode
     if not (mode.startswith("I;16") or mode in ("I", "F")):
         # Pillow's own conversion: palettes, transparency keys, CMYK, premultiplied, ...
-        return _frozen(np.asarray(picture.convert("RGBA")))
+        return np.asarray(picture.convert("RGBA"))
     # Gray wider than 8 bit: Pillow's convert would clip it to 0..255, so it is scaled here.
     values = np.asarray(picture)
     if mode == "F":
@@ -220,7 +285,7 @@ def _rgba(picture: PIL.Image.Image) -> np.ndarray:
     transparent = picture.info.get("transparency")  # a PNG tRNS gray key
     if mode != "F" and isinstance(transparent, int):
         pixels[values == transparent, 3] = 0
-    return _frozen(pixels)
+    return pixels
 
 
 # --------------------------------------------------------------------------- solid colors
@@ -300,6 +365,15 @@ def mip_level_count(width: int, height: int) -> int:
     return max(width, height).bit_length()
 
 
+def mip_chain_bytes(width: int, height: int) -> int:
+    """The bytes of the RGBA8 mip chain of a width x height image (mip_chain's levels)."""
+    total = 0
+    for _ in range(mip_level_count(width, height)):
+        total += width * height * 4
+        width, height = max(1, width // 2), max(1, height // 2)
+    return total
+
+
 def srgb_to_linear(values: np.ndarray) -> np.ndarray:
     """The sRGB EOTF (IEC 61966-2-1), encoded 0..1 to linear 0..1, in float64."""
     v = np.asarray(values, np.float64)
@@ -328,15 +402,20 @@ def mip_chain(pixels: np.ndarray, srgb: bool) -> list[np.ndarray]:
     "Non-Power-of-Two Mipmapping". The filter is separable, so rows and columns are
     halved in turn. Levels are computed from the unrounded float64 level above and each
     rounded to nearest; with `srgb` the RGB channels are averaged in linear light, alpha
-    (and everything without `srgb`) as stored."""
+    (and everything without `srgb`) as stored.
+
+    The float64 levels are made in bands of rows and each band is dropped once the level
+    below has used it: a whole float64 level 1 would be twice the size of level 0."""
     if pixels.dtype != np.uint8 or pixels.ndim != 3 or pixels.shape[2] != 4:
         raise ValueError(f"mip_chain takes (H, W, 4) uint8 pixels, not {pixels.shape} "
                          f"{pixels.dtype}")
+    above: _Rows = _Level0(pixels, srgb)
     levels = [pixels]
-    current = pixels
     for _ in range(1, mip_level_count(pixels.shape[1], pixels.shape[0])):
-        current, stored = _next_level(current, srgb)
-        levels.append(stored)
+        level = _Level(above, srgb)
+        levels.append(level.stored)
+        above = level
+    above.rows(0, above.height)  # the last level pulls every band of those above it
     return levels
 
 
@@ -345,21 +424,68 @@ def mip_chain(pixels: np.ndarray, srgb: bool) -> list[np.ndarray]:
 _BAND_VALUES = 1 << 18
 
 
-def _next_level(source: np.ndarray, srgb: bool) -> tuple[np.ndarray, np.ndarray]:
-    """The level below `source` (level 0 as stored, or a float64 level): as float64
-    (linear RGB with `srgb`) for the next step, and as stored."""
-    height, width = source.shape[:2]
-    values = np.empty((max(1, height // 2), max(1, width // 2), 4))
-    stored = np.empty(values.shape, np.uint8)
-    rows = max(1, _BAND_VALUES // (8 * width))  # destination rows per band
-    for first in range(0, values.shape[0], rows):
-        last = min(first + rows, values.shape[0])
-        band = source[2 * first:2 * last + 1]  # the rows 2i, 2i+1 (and 2i+2 when odd)
-        if band.dtype == np.uint8:
-            band = _to_float(band, srgb)
-        values[first:last] = _halve(_halve(band, 0, height, first), 1, width, 0)
-        stored[first:last] = _to_uint8(values[first:last], srgb)
-    return values, stored
+class _Rows(Protocol):
+    """A mip level's texels as float64 (linear RGB with `srgb`), a range of rows at a
+    time: what the level below it is made from."""
+
+    height: int
+    width: int
+
+    def rows(self, first: int, last: int) -> np.ndarray: ...
+
+    def release(self, first: int) -> None:
+        """The rows before `first` are not asked for again."""
+
+
+class _Level0(_Rows):
+    """Level 0: its stored texels, converted a band at a time."""
+
+    def __init__(self, pixels: np.ndarray, srgb: bool) -> None:
+        self.pixels, self.srgb = pixels, srgb
+        self.height, self.width = pixels.shape[:2]
+
+    def rows(self, first: int, last: int) -> np.ndarray:
+        return _to_float(self.pixels[first:last], self.srgb)
+
+    def release(self, first: int) -> None:
+        pass  # converted afresh each time: nothing is kept
+
+
+class _Level(_Rows):
+    """A level below 0, made band by band from the level above as the level below asks
+    for its rows: `stored` is filled as bands are made, and the float64 rows are kept
+    only until the level below has used them."""
+
+    def __init__(self, above: _Rows, srgb: bool) -> None:
+        self.above, self.srgb = above, srgb
+        self.height, self.width = max(1, above.height // 2), max(1, above.width // 2)
+        self.stored = np.empty((self.height, self.width, 4), np.uint8)
+        self.kept = np.empty((0, self.width, 4))  # float64 rows self.start on
+        self.start = 0
+        self.made = 0  # rows made so far
+        self.band = max(1, _BAND_VALUES // (8 * above.width))  # rows made at a time
+
+    def rows(self, first: int, last: int) -> np.ndarray:
+        while self.made < last:
+            self._make(self.made, min(self.height, self.made + self.band))
+        return self.kept[first - self.start:last - self.start]
+
+    def release(self, first: int) -> None:
+        if first > self.start:
+            self.kept = self.kept[first - self.start:]
+            self.start = first
+
+    def _make(self, first: int, last: int) -> None:
+        source = self.above
+        if source.height == 1:  # a side of 1 stays as it is
+            band = source.rows(first, last)
+        else:  # the rows 2i, 2i+1 of each row i, and 2i+2 when the side is odd
+            band = source.rows(2 * first, 2 * last + source.height % 2)
+        values = _halve(_halve(band, 0, source.height, first), 1, source.width, 0)
+        self.stored[first:last] = _to_uint8(values, self.srgb)
+        self.kept = np.concatenate((self.kept, values))
+        self.made = last
+        source.release(2 * last)  # where the next band's rows begin
 
 
 def _to_float(pixels: np.ndarray, srgb: bool) -> np.ndarray:
