@@ -14,6 +14,7 @@ failed write (disk full) reaches the message; writers such as ndarray.tofile hid
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import stat
 import tempfile
@@ -39,7 +40,7 @@ class FileError(Exception):
     verb = "use"
 
     def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
-        self.path = str(path)
+        self.path = shown_path(path)
         self.reason = reason
         super().__init__(f"cannot {self.verb} {self.path}: {reason}")
 
@@ -60,6 +61,17 @@ class PathRefused(Exception):
 def os_reason(error: OSError) -> str:
     """The reason an OS call failed, for a message: never None or empty."""
     return error.strerror or str(error) or type(error).__name__
+
+
+def shown_path(path: str | os.PathLike[str]) -> str:
+    """A path as a message shows it: a NUL byte written as TOML and JSON write it."""
+    return os.fspath(path).replace("\0", "\\u0000")
+
+
+def path_fault(path: str | os.PathLike[str]) -> str | None:
+    """Why no OS call can take `path`, or None: a TOML or Python string may hold a NUL
+    byte, a path cannot (the OS reads it as the end of the name)."""
+    return "a path cannot contain a NUL byte" if "\0" in os.fspath(path) else None
 
 
 def _kind(mode: int) -> str:
@@ -97,6 +109,9 @@ def read_input(path: str | os.PathLike[str], limit: int, follow_links: bool = Tr
     """The bytes of a regular file of at most `limit` bytes; raises ReadError otherwise.
     With `follow_links` false, a symbolic link is refused too (what a shared cache
     folder may hold is not followed anywhere)."""
+    fault = path_fault(path)
+    if fault is not None:
+        raise ReadError(path, fault)
     try:
         # stat first, so a device is never even opened (opening one can have effects).
         mode = (os.stat(path) if follow_links else os.lstat(path)).st_mode
@@ -144,10 +159,20 @@ def has_suffix(path: str | os.PathLike[str], suffix: str) -> bool:
 
 def confine(path: Path, root: Path | None, shown: str | None = None) -> Path:
     """`path` resolved (symlinks followed, `..` removed); with a root, it must lie inside
-    the resolved root, else PathRefused. Nothing is opened."""
-    resolved = path.resolve()
+    the resolved root. PathRefused when it is outside, or cannot be resolved at all (a
+    NUL byte, a symlink loop). Nothing is opened: every path a scene names passes here
+    before it is read."""
+    name = shown_path(shown if shown is not None else path)
+    fault = path_fault(path)
+    if fault is not None:
+        raise PathRefused(f"cannot read {name}: {fault}")
+    try:
+        resolved = path.resolve()
+    except RuntimeError:  # how Python before 3.13 reports a symlink loop
+        raise PathRefused(f"cannot read {name}: {os.strerror(errno.ELOOP)}") from None
+    except OSError as error:
+        raise PathRefused(f"cannot read {name}: {os_reason(error)}") from None
     if root is not None and not resolved.is_relative_to(root.resolve()):
-        name = shown if shown is not None else str(path)
         through = "" if resolved == Path(os.path.abspath(path)) else f" (it resolves to {resolved})"
         raise PathRefused(f"{name} is outside the --root folder {root.resolve()}{through}")
     return resolved
@@ -183,23 +208,28 @@ def scan_shlb(folder: Path) -> list[Path]:
 def shader_files(path: Path, root: Path | None = None, shown: str | None = None) -> list[Path]:
     """The .shlb files one scene `shaders` entry names: the file itself, or those found in
     the folder; with a root, each must resolve inside it. Raises PathRefused."""
-    name = shown if shown is not None else str(path)
+    name = shown_path(shown if shown is not None else path)
     confine(path, root, name)
-    if path.is_dir():
+    try:
+        is_dir, exists = path.is_dir(), os.path.lexists(path)
+    except OSError as error:  # a name too long for the file system, say
+        raise PathRefused(f"cannot read {name}: {os_reason(error)}") from None
+    if is_dir:
         files = scan_shlb(path)
-        for file in files:
-            confine(file, root)
+        if root is not None:  # without one, read_source says why a file cannot be read
+            for file in files:
+                confine(file, root)
         return files
     if not has_suffix(path, SHLB_SUFFIX):
         raise PathRefused(f"{name} is not a {SHLB_SUFFIX} file or a folder of them")
-    if not os.path.lexists(path):
+    if not exists:
         raise PathRefused(f"{name}: no such file or folder")
     return [path]
 
 
 def mesh_file(path: Path, root: Path | None = None, shown: str | None = None) -> Path:
     """The resolved path of a mesh file: an .obj, inside the root when there is one."""
-    name = shown if shown is not None else str(path)
+    name = shown_path(shown if shown is not None else path)
     if not has_suffix(path, OBJ_SUFFIX):
         raise PathRefused(f"{name} is not an {OBJ_SUFFIX} file")
     return confine(path, root, name)

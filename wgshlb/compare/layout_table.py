@@ -18,6 +18,10 @@ from wgshlb.compare.blocks import Block, Cell, wgshlb_columns
 COLUMNS = ("wgshlb-std140", "wgshlb-std430", "wgshlb-scalar", "glslang-vulkan", "naga",
            "gl-std140", "gl-shared", "gl-packed")
 REFERENCE = "wgshlb-std140"
+# Why the oracles are not asked about a block without members: the shader declares none
+# (an empty uniform block is not valid GLSL), so there is nothing to compile.
+NO_BLOCK = ("not asked: no material block (no property of the shader is stored in one; "
+            "textures are bound apart), and an empty uniform block is not valid GLSL")
 
 
 @dataclass
@@ -52,6 +56,11 @@ def compare_layouts(name: str, block: Block, device: object | None = None) -> La
     result = LayoutComparison(name, block)
     for column, (size, cells) in wgshlb_columns(block).items():
         _put(result, column, lambda size=size, cells=cells: (size, cells))
+    if not block.rows:
+        for column in COLUMNS:
+            if column not in result.cells:
+                _put(result, column, lambda: (None, NO_BLOCK))
+        return result
     _put(result, "glslang-vulkan", lambda: oracles.glslang_vulkan(block))
     _put(result, "naga", lambda: oracles.naga(block, device))
     for rules in oracles.GL_RULES:
@@ -105,7 +114,9 @@ def comparison_text(result: LayoutComparison) -> str:
     shown = [c for c in COLUMNS if c in result.cells]
     width = max([len(r.name) + len(r.type) + 1 for r in result.block.rows] + [12])
     widths = {c: max(len(c), 12) for c in shown}
-    lines = [f"{result.name}: {result.block.kind} block ({result.block.name})",
+    title = f"{result.block.kind} block ({result.block.name})" if result.block.rows \
+        else f"no {result.block.kind} block"
+    lines = [f"{result.name}: {title}",
              f"{'member':<{width}}  " + "  ".join(f"{c:>{widths[c]}}" for c in shown)]
     for row in result.block.rows:
         differs = set(result.differs(row.name))
@@ -117,8 +128,11 @@ def comparison_text(result: LayoutComparison) -> str:
     lines.append(f"{'size':<{width}}  " + "  ".join(
         f"{'-' if result.sizes.get(c) is None else result.sizes[c]:>{widths[c]}} "
         for c in shown))
+    by_reason: dict[str, list[str]] = {}  # one line for the columns missing for one reason
     for column, reason in result.missing.items():
-        lines.append(f"{column}: missing: {reason}")
+        by_reason.setdefault(reason, []).append(column)
+    for reason, columns in by_reason.items():
+        lines.append(f"{', '.join(columns)}: missing: {reason}")
     for column, verdict in result.gl_400_core.items():
         said = verdict if isinstance(verdict, str) else "differs at " + ", ".join(verdict)
         lines.append(f"{column} under #version 400 core: {said}")

@@ -11,6 +11,7 @@ _IDENTIFIER = re.compile(r"[A-Za-z_]\w*|[{}()]")
 # Comments and other preprocessor lines declare nothing; a macro takes its name.
 _NOT_DECLARATIONS = re.compile(r"//[^\n]*|/\*.*?\*/|^\s*#[^\n]*", re.S | re.M)
 _MACRO = re.compile(r"^\s*#\s*define\s+([A-Za-z_]\w*)", re.M)
+_FUNCTION_MACRO = re.compile(r"^\s*#\s*define\s+([A-Za-z_]\w*)\(", re.M)
 
 
 def declared_names(glsl: str) -> frozenset[str]:
@@ -39,3 +40,9 @@ def declared_names(glsl: str) -> frozenset[str]:
                 names.add(token)
     names.update(_MACRO.findall(glsl))
     return frozenset(names - GLSL_KEYWORDS)
+
+
+def function_macros(glsl: str) -> frozenset[str]:
+    """The function-like macros `glsl` defines (the ray tracer's `texture`): expanded only
+    where the name is followed by '(', so they take a function's name, not a member's."""
+    return frozenset(_FUNCTION_MACRO.findall(glsl))

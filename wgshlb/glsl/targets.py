@@ -27,7 +27,7 @@ from types import MappingProxyType
 
 from wgshlb.diagnostics import Diagnostic, at
 from wgshlb.glsl import bindings
-from wgshlb.glsl.scope import declared_names
+from wgshlb.glsl.scope import declared_names, function_macros
 from wgshlb.glsl.templates import (
     FRAGMENT_TEMPLATE,
     MATERIAL_TEMPLATE,
@@ -135,6 +135,9 @@ class Target:
     # Whether light i reaches P along L (at distance d, 0: infinitely far) in lightVector:
     # always in a rasterizer; a ray tracer casts a shadow ray.
     light_reaches: str = "true"
+    # viewVector(P): from the eye towards P in a rasterizer; a ray tracer's is the shaded
+    # ray's own direction, which at a bounce comes from the mirror, not the eye.
+    view_vector: str = "camera.projectionType == 0 ? normalize(P) : camera.viewDir"
     # What method code may not use here: a GLSL word -> why (a named error at its line).
     forbidden: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
 
@@ -155,6 +158,7 @@ class Target:
             "instance_index": self.dialect.instance_index,
             "instance_declarations": self.dialect.instance_declarations,
             "light_reaches": self.light_reaches,
+            "view_vector": self.view_vector,
             "trace_workgroup": str(bindings.TRACE_WORKGROUP),
             "trace_stack": str(bindings.TRACE_STACK),
             **{f"{r.block.lower()}_layout": layout(r.block) for r in bindings.TRACE_RESOURCES},
@@ -176,8 +180,17 @@ class Target:
 
     @cached_property
     def language_rules(self) -> LanguageRules:
-        """What the checker reserves for this target: its templates' global names."""
-        return LanguageRules(declared_names(self.scope_text) - {"MainShader"})
+        """What the checker reserves for this target: its templates' global names. A
+        function-like macro's name is left to properties (`material.texture` is never
+        expanded); `check` refuses it as a function's name."""
+        return LanguageRules(declared_names(self.scope_text) - {"MainShader"}
+                             - self.function_rules.reserved_names)
+
+    @cached_property
+    def function_rules(self) -> LanguageRules:
+        """What a function name may not be beyond `language_rules`: its templates'
+        function-like macros, which would expand the function's declaration."""
+        return LanguageRules(function_macros(self.scope_text))
 
     def layout(self, properties: Sequence[Property]) -> BlockLayout:
         """The material block as this target declares it."""
@@ -194,7 +207,8 @@ class Target:
             if reason:
                 problems.append(at(source, prop.name_offset, f"property name {reason}"))
         for function in shader.functions:
-            reason = reserved_reason(function.name, rules)
+            reason = reserved_reason(function.name, rules) \
+                or reserved_reason(function.name, self.function_rules)
             if reason:
                 problems.append(at(source, function.name_offset, f"function name {reason}"))
         for function in shader.functions:
@@ -203,7 +217,8 @@ class Target:
                                 source.text[function.body_offset:function.end])
             for match in _WORD.finditer(body):
                 reason = self.forbidden.get(match[0])
-                if reason:
+                # A member (`material.dFdx`, a property's name) is no use of the built-in.
+                if reason and not body[:match.start()].rstrip().endswith("."):
                     problems.append(at(source, function.body_offset + match.start(),
                                        f"'{match[0]}' {reason} (target {self.name})"))
         if len(shader.textures) > bindings.MAX_MATERIAL_TEXTURES:
@@ -249,6 +264,7 @@ TRACE = Target(
     stage="compute",
     shading_template=TRACE_SHADE_TEMPLATE,
     light_reaches="wgshlb_unshadowed(P, L, d)",
+    view_vector="wgshlb_incoming",
     forbidden=MappingProxyType({
         **dict.fromkeys(("dFdx", "dFdy", "fwidth", "dFdxFine", "dFdyFine", "dFdxCoarse",
                          "dFdyCoarse", "fwidthFine", "fwidthCoarse"), _NO_PIXEL),

@@ -4,6 +4,7 @@ property values in the form a scene file writes them. The rules for a camera and
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import tomllib
@@ -29,7 +30,13 @@ from wgshlb.scene.model import (
     MaterialSpec,
     Scene,
 )
-from wgshlb.texture.texture import Sampling, Texture
+from wgshlb.texture.texture import (
+    SETTINGS,
+    Sampling,
+    Texture,
+    TextureValueError,
+    texture_value,
+)
 
 KeyPath = tuple[str | int, ...]
 # Where a problem is and its message: a scene file makes it an error at that key, a
@@ -179,12 +186,29 @@ def _known(kind: type) -> tuple[str, ...]:
     return tuple(f.name for f in fields(kind))
 
 
+# The float32 limits of a perspective camera, which every backend shares (the rasterizers'
+# projection, render/frame_data.py, and the ray tracer's rays), so that none draws what
+# another loses:
+# - near: the reversed-Z depth of a point at view distance d is near (far - d) /
+#   ((far - near) d); one float32 step short of far it is about near / far * 2^-24, and
+#   below float32's least normal number, 2^-126, the GPU flushes it to 0, which the depth
+#   test drops (the rasterizers lose the scene; the tracer, bounding t by near and far,
+#   draws it). Hence near >= far * 2^-102.
+# - fov: at distance d float32 places points d * 2^-24 apart; a view of tan(fov / 2) below
+#   2^-20 spans fewer than 16 of those steps, and shows rounding, which the rasterizer and
+#   the tracer do differently (a sphere parts at fov 1e-8, the tracer loses pixels of it
+#   below 1e-26, the projection overflows float32 near 1e-38).
+NEAR_OVER_FAR = 2.0**-102
+SMALLEST_FOV = math.degrees(2 * math.atan(2.0**-20))
+
+
 def read_camera(table: Mapping[str, Any], report: Report, base: Camera | None = None) -> Camera:
     """The camera of a [camera] table, the keys it lacks taken from `base` (default:
     Camera()). The one rule for cameras: scene files and Session.set_camera both read
     through it. Every problem is reported; a refused value reads as base's, and the
     checks across fields (fov below 180 for perspective, far beyond near, a target away
-    from the position) judge the camera that results."""
+    from the position, float32's limits on near and fov: NEAR_OVER_FAR, SMALLEST_FOV)
+    judge the camera that results."""
     base = Camera() if base is None else base
     read = _Reader(report, table, ("camera",))
     read.only(_known(Camera))
@@ -198,11 +222,20 @@ def read_camera(table: Mapping[str, Any], report: Report, base: Camera | None = 
         near=read.number("near", base.near, positive=True),
         far=read.number("far", base.far, positive=True),
     )
-    if camera.projection == "perspective" and not camera.fov < 180:
+    perspective = camera.projection == "perspective"
+    if perspective and not camera.fov < 180:
         report(("camera", "fov"), f"camera.fov: must be below 180 degrees, got {camera.fov}")
+    if perspective and camera.fov < SMALLEST_FOV:
+        report(("camera", "fov"), f"camera.fov: must be at least {SMALLEST_FOV!r} degrees "
+                                  f"(tan(fov / 2) = 2^-20): a narrower view is finer than "
+                                  f"float32 places points, got {camera.fov}")
     if camera.far <= camera.near:
         report(("camera", "far"), f"camera.far ({camera.far}) must exceed near "
                                   f"({camera.near})")
+    elif perspective and camera.near < camera.far * NEAR_OVER_FAR:
+        report(("camera", "near"), f"camera.near: must be at least far * 2^-102 = "
+                                   f"{camera.far * NEAR_OVER_FAR!r}: a nearer plane makes the "
+                                   f"reversed-Z depths underflow float32, got {camera.near}")
     if camera.position == camera.target:
         report(("camera", "target"), "camera.target: must differ from the position")
     return camera
@@ -263,7 +296,7 @@ def _trace_settings(file: SceneFile, path: KeyPath, table: Any) -> float:
     value = _Reader(file.error, table, where).number("reflectivity", 0.0)
     if not 0.0 <= value <= 1.0:
         file.error((*where, "reflectivity"), f"{'.'.join(where)}.reflectivity: must be "
-                                             f"within 0..1, got {value:g}")
+                                             f"within 0..1, got {value!r}")
         return 0.0
     return value
 
@@ -348,10 +381,11 @@ def load_scene(path: Path, root: Path | None = None) -> SceneFile:
     """Read and parse a scene file (a regular file of at most files.SCENE_LIMIT bytes,
     inside `root` when one is given); raises DiagnosticError for any error."""
     def fail(message: str) -> DiagnosticError:
-        return DiagnosticError([Diagnostic(str(path), 1, 1, message)])
+        return DiagnosticError([Diagnostic(files.shown_path(path), 1, 1, message)])
 
     try:
-        files.confine(path, root)
+        if root is not None:  # without one, read_input says why the file cannot be read
+            files.confine(path, root)
         data = files.read_input(path, files.SCENE_LIMIT)
     except files.PathRefused as error:
         raise fail(str(error)) from None
@@ -429,6 +463,19 @@ def toml_value(prop_type: PropertyType, stored: np.ndarray,
         return [walk(v) for v in value] if isinstance(value, list) else leaf(value)
 
     return walk(np.asarray(stored).reshape(prop_type.shape).tolist())
+
+
+def scene_texture(value: object, start: Texture, folder: Path,
+                  root: Path | None = None) -> Texture:
+    """A texture value as a scene takes it: an image path or a table of its settings,
+    relative to the scene's `folder` (what texture_toml writes back), or a Texture. An
+    array of pixels has no file a scene could name, so it is refused. Raises
+    TextureValueError."""
+    if isinstance(value, np.ndarray | list | tuple):
+        raise TextureValueError(f"a scene's texture is an image file (a path, or a table of "
+                                f"{', '.join(SETTINGS)}); an array of pixels has none to "
+                                f"save")
+    return texture_value(value, start, folder, root)
 
 
 def texture_toml(texture: Texture, folder: Path) -> str | dict:
