@@ -45,7 +45,8 @@ from wgshlb.texture.texture import Sampling, Texture
 
 GL_LAYOUTS = ("std140", "shared")
 _BLOCK = "MaterialBlock"
-# ((width, height), framebuffer, color, depth): one target for the process's context.
+# ((width, height), moderngl framebuffer, its GL name, color, depth): one target for the
+# process's context.
 _TARGET: dict[str, tuple] = {}
 _WRAP = {"repeat": "GL_REPEAT", "clamp": "GL_CLAMP_TO_EDGE", "mirror": "GL_MIRRORED_REPEAT"}
 
@@ -101,6 +102,16 @@ class GlRenderer:
         self._meshes.clear()
         self._textures.clear()
         self._blocks.clear()
+
+    sample_bytes = 16 + 4  # rgba32float color and depth32float
+
+    def size_problem(self, width: int, height: int, msaa: int = 1) -> str | None:
+        """Over the driver's renderbuffer or viewport size (the framebuffer's limits)."""
+        info = self.context.info
+        largest = min(info["GL_MAX_RENDERBUFFER_SIZE"], *info["GL_MAX_VIEWPORT_DIMS"])
+        if max(width, height) > largest:
+            return f"this OpenGL driver's framebuffers are at most {largest} pixels a side"
+        return None
 
     def __enter__(self) -> GlRenderer:
         return self
@@ -234,19 +245,30 @@ class GlRenderer:
         return made
 
     def _framebuffer(self, width: int, height: int) -> Any:
-        """An rgba32float target with a depth buffer, the process's for the last size, as
+        """An rgba32float target with a depth32float buffer, as the wgpu renderer's (made
+        through PyOpenGL: moderngl's depth buffers are 24-bit, which lose the depths a
+        float buffer keeps near 0 under reversed Z), the process's for the last size, as
         the context is: moderngl rebinds the framebuffer bound before it makes a new one,
         so that one is released only after its successor is bound."""
         kept = _TARGET.get("last")
         if kept is None or kept[0] != (width, height):
-            color = self.context.renderbuffer((width, height), 4, dtype="f4")
-            depth = self.context.depth_renderbuffer((width, height))
-            made = ((width, height), self.context.framebuffer(
-                color_attachments=[color], depth_attachment=depth), color, depth)
+            gl = self._gl
+            color, depth = (int(name) for name in gl.glGenRenderbuffers(2))
+            for name, storage in ((color, gl.GL_RGBA32F), (depth, gl.GL_DEPTH_COMPONENT32F)):
+                gl.glBindRenderbuffer(gl.GL_RENDERBUFFER, name)
+                gl.glRenderbufferStorage(gl.GL_RENDERBUFFER, storage, width, height)
+            framebuffer = int(gl.glGenFramebuffers(1))
+            gl.glBindFramebuffer(gl.GL_FRAMEBUFFER, framebuffer)
+            gl.glFramebufferRenderbuffer(gl.GL_FRAMEBUFFER, gl.GL_COLOR_ATTACHMENT0,
+                                         gl.GL_RENDERBUFFER, color)
+            gl.glFramebufferRenderbuffer(gl.GL_FRAMEBUFFER, gl.GL_DEPTH_ATTACHMENT,
+                                         gl.GL_RENDERBUFFER, depth)
+            made = ((width, height), self.context.detect_framebuffer(framebuffer),
+                    framebuffer, color, depth)
             made[1].use()
             if kept is not None:
-                for old in kept[1:]:
-                    old.release()
+                gl.glDeleteFramebuffers(1, [kept[2]])
+                gl.glDeleteRenderbuffers(2, kept[3:])
             kept = _TARGET["last"] = made
         return kept[1]
 

@@ -32,6 +32,7 @@ from wgshlb.glsl.templates import TRACE_RAYS_TEMPLATE
 from wgshlb.gpu.device import request_device
 from wgshlb.material import Material
 from wgshlb.render.frame_data import (
+    actor_records,
     camera_record,
     lights_record,
     lights_sent,
@@ -40,7 +41,7 @@ from wgshlb.render.frame_data import (
     projection_matrix,
     view_matrix,
 )
-from wgshlb.render.renderer import RenderedFrame
+from wgshlb.render.renderer import RenderedFrame, adapter_size_problem
 from wgshlb.render.resources import UNIFORM_USAGE, MaterialCache
 from wgshlb.render.stats import FrameStats, FrameTimes
 from wgshlb.render.textures import MaterialLayouts, TextureCache
@@ -58,6 +59,18 @@ SAMPLE_OFFSETS = {1: np.zeros((1, 2)),
 INSTANCE_DTYPE = np.dtype([("viewToObject", "<f4", (4, 4)), ("modelView", "<f4", (4, 4)),
                            ("normalMatrix", "<f4", (4, 4)), ("info", "<u4", 4)])
 REFLECTION_STEP = 1e-4  # a reflected ray starts this far off the surface, relative
+# An actor whose transform squeezes some direction below this fraction of its largest
+# scale (a zero scale above all), or below FLAT_SCALE itself (its inverse's entries, and
+# their products in the traversal, would overflow float32), has no view-to-object map for
+# the traversal to carry rays by: its mesh is traced baked into world space instead
+# (`_flattened`).
+FLAT_SQUEEZE = 2.0**-20
+FLAT_SCALE = 2.0**-60
+
+
+# One dispatch's rays: 65,535 workgroups (WebGPU's largest dispatch dimension) of one ray
+# per invocation.
+MAX_RAYS = 65535 * bindings.TRACE_WORKGROUP
 
 
 class RayTracerError(ValueError):
@@ -121,6 +134,27 @@ def _mesh_buffers(meshes: Mapping[str, MeshData]) -> _SceneBuffers:
     packed.view(np.uint32)[..., 3] = corners
     return _SceneBuffers(np.concatenate(nodes), corners, packed.reshape(-1, 12),
                          np.concatenate(vertices), roots, lower, upper)
+
+
+def _flattened(mesh: MeshData, model: np.ndarray) -> MeshData:
+    """`mesh` moved into world space by `model`, which cannot be inverted: a zero scale
+    leaves a flat surface the rasterizer draws. Its normals are mapped by the normal matrix
+    the rasterizer maps them by (frame_data.normal_matrices), not made unit again: gNormal
+    interpolates them as the rasterizer's does."""
+    positions = mesh.positions.astype(np.float64) @ model[:3, :3].T + model[:3, 3]
+    normals = mesh.normals.astype(np.float64) @ normal_matrices(model[:3, :3])[0].T
+    center = model[:3, :3] @ mesh.center + model[:3, 3]
+    radius = float(np.linalg.norm(positions - center, axis=1).max(initial=0.0))
+    return MeshData(positions, normals, mesh.texcoords, mesh.indices, center, radius)
+
+
+def _outward(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """float64 boxes as float32 ones that hold them: rounded outwards, so that a ray at
+    a box's face, or through a flat (zero-extent) box, is not lost to rounding."""
+    low, high = lower.astype(np.float32), upper.astype(np.float32)
+    low = np.where(low > lower, np.nextafter(low, np.float32(-np.inf)), low)
+    high = np.where(high < upper, np.nextafter(high, np.float32(np.inf)), high)
+    return low, high
 
 
 def pixel_steps(projection: np.ndarray, width: int, height: int) -> tuple[float, float]:
@@ -255,6 +289,9 @@ class RayTracer:
             TRACE.expand(TRACE_RAYS_TEMPLATE),
             [self._frame_layout, self._empty_layout, self._trace_layout])
         self._meshes: tuple[dict[str, MeshData], _SceneBuffers] | None = None
+        # The flattened actors' meshes baked into world space, by their keys (the mesh's
+        # and the model matrix): those of the last frame (see _placed).
+        self._baked: dict[str, MeshData] = {}
         # The meshes' arrays on the GPU: (whose, nodes with room for the top level,
         # triangles, vertices).
         self._mesh_gpu: tuple[_SceneBuffers, wgpu.GPUBuffer, wgpu.GPUBuffer,
@@ -272,6 +309,20 @@ class RayTracer:
         self._kernels.clear()
         self._buffers.clear()
         self._meshes = self._mesh_gpu = None
+        self._baked.clear()
+
+    # Per ray: its rays, hits, colors and shaded-index buffers (48 + 32 + 16 + 4 bytes) and
+    # their CPU copies while hits are sorted by material and bounce rays made.
+    sample_bytes = 2 * (48 + 32 + 16 + 4)
+
+    def size_problem(self, width: int, height: int, msaa: int = 1) -> str | None:
+        """Over the adapter's image size (as the rasterizer), or more camera rays than one
+        dispatch of the trace kernel takes."""
+        problem = adapter_size_problem(self.device, width, height)
+        if problem is None and width * height * msaa > MAX_RAYS:
+            problem = (f"the ray tracer casts at most {MAX_RAYS} rays a frame "
+                       f"({width * height * msaa} asked, msaa {msaa})")
+        return problem
 
     def __enter__(self) -> RayTracer:
         return self
@@ -302,10 +353,9 @@ class RayTracer:
                 self._trace_layout, self._dispatch_layout])
         return kernel
 
-    def _scene_meshes(self, drawn: list[RenderActor]) -> _SceneBuffers:
+    def _scene_meshes(self, meshes: dict[str, MeshData]) -> _SceneBuffers:
         """The meshes' concatenated arrays, made again when the set of meshes changes (by
         key and object: the cache holds the meshes, so an id is never reused under it)."""
-        meshes = {a.mesh_key: a.mesh for a in drawn}
         kept = self._meshes
         if kept is None or list(kept[0]) != list(meshes) or any(
                 kept[0][key] is not mesh for key, mesh in meshes.items()):
@@ -348,41 +398,58 @@ class RayTracer:
                              FrameTimes(update=trace.times.get("build", 0.0),
                                         gpu_readback=trace.times.get("gpu", 0.0)))
 
-    def _instances(self, drawn: list[RenderActor], view: np.ndarray,
-                   meshes: _SceneBuffers) -> tuple[np.ndarray, np.ndarray, list[Material]]:
-        """The instance records (in top-level leaf order), the top level's nodes and the
-        materials by slot."""
+    def _placed(self, drawn: list[RenderActor]) -> tuple[list[str], dict[str, MeshData],
+                                                          np.ndarray]:
+        """Each actor's mesh key, the meshes by key and the actors' model matrices: an
+        actor that FLAT_SQUEEZE or FLAT_SCALE calls flat gets its mesh baked into world
+        space (kept while it stays so) and the identity for a model."""
         models = model_matrices(np.array([a.position for a in drawn], np.float64),
                                 np.array([a.rotation for a in drawn], np.float64),
                                 np.array([a.scale for a in drawn], np.float64))
-        model_view = view @ models
-        usable = np.abs(np.linalg.det(model_view[:, :3, :3])) > 1e-30  # flat: no area
+        scales = np.linalg.svd(models[:, :3, :3], compute_uv=False)  # descending
+        flat = scales[:, 2] <= np.maximum(scales[:, 0] * FLAT_SQUEEZE, FLAT_SCALE)
+        keys = [a.mesh_key for a in drawn]
+        meshes = {a.mesh_key: a.mesh for a, f in zip(drawn, flat, strict=True) if not f}
+        baked: dict[str, MeshData] = {}
+        for index in np.flatnonzero(flat):
+            actor, model = drawn[index], models[index]
+            key = f"{actor.mesh_key} flattened by {model[:3].tolist()}"  # exact: repr
+            mesh = baked.get(key) or self._baked.get(key) or _flattened(actor.mesh, model)
+            keys[index], meshes[key] = key, mesh
+            baked[key] = mesh
+            models[index] = np.identity(4)
+        self._baked = baked
+        return keys, meshes, models
+
+    def _instances(self, drawn: list[RenderActor], keys: list[str], models: np.ndarray,
+                   view: np.ndarray, meshes: _SceneBuffers
+                   ) -> tuple[np.ndarray, np.ndarray, list[Material]]:
+        """The instance records (in top-level leaf order), the top level's nodes and the
+        materials by slot, of the actors placed by `_placed`."""
         slots: dict[int, int] = {}
         materials: list[Material] = []
         for actor in drawn:
             if id(actor.material) not in slots:
                 slots[id(actor.material)] = len(materials)
                 materials.append(actor.material)
-        keep = np.flatnonzero(usable)
         # Each actor's view-space box: its mesh's root box, its 8 corners carried over.
-        lows = np.array([meshes.lower[drawn[i].mesh_key] for i in keep], np.float64)
-        highs = np.array([meshes.upper[drawn[i].mesh_key] for i in keep], np.float64)
+        model_view = view @ models
+        lows = np.array([meshes.lower[key] for key in keys], np.float64)
+        highs = np.array([meshes.upper[key] for key in keys], np.float64)
         corners = np.stack([np.where(np.array(bits, bool), highs, lows)
                             for bits in np.ndindex(2, 2, 2)], axis=1)  # (K, 8, 3)
-        carried = np.einsum("kij,kcj->kci", model_view[keep, :3, :3], corners) \
-            + model_view[keep, None, :3, 3]
-        top = _traversable(build_bvh(carried.min(axis=1).astype(np.float32),
-                                     carried.max(axis=1).astype(np.float32)), "the actors")
-        order = keep[top.order]
+        carried = np.einsum("kij,kcj->kci", model_view[:, :3, :3], corners) \
+            + model_view[:, None, :3, 3]
+        top = _traversable(build_bvh(*_outward(carried.min(axis=1), carried.max(axis=1))),
+                           "the actors")
+        order = top.order.astype(np.intp)
+        # The rasterizer's matrices (its normal matrix too), in the same GLSL layout.
+        placed = actor_records(view, models[order])
         records = np.zeros(len(order), INSTANCE_DTYPE)
-        chosen = model_view[order]
-        records["modelView"] = np.transpose(chosen, (0, 2, 1))
-        records["viewToObject"] = np.transpose(np.linalg.inv(chosen), (0, 2, 1))
-        normal = np.zeros_like(chosen)
-        normal[:, :3, :3] = normal_matrices(chosen[:, :3, :3])
-        normal[:, 3, 3] = 1.0
-        records["normalMatrix"] = np.transpose(normal, (0, 2, 1))
-        records["info"][:, 0] = [meshes.roots[drawn[i].mesh_key] for i in order]
+        records["modelView"] = placed["modelViewMatrix"]
+        records["normalMatrix"] = placed["normalMatrix"]
+        records["viewToObject"] = np.transpose(np.linalg.inv(model_view[order]), (0, 2, 1))
+        records["info"][:, 0] = [meshes.roots[keys[i]] for i in order]
         records["info"][:, 1] = [slots[id(drawn[i].material)] for i in order]
         return records, _nodes(top, len(meshes.nodes), 0), materials
 
@@ -390,8 +457,9 @@ class RayTracer:
         """The frame's scene on the GPU. The meshes' arrays are uploaded when they change;
         the top level (its nodes after the meshes', and the instances) every frame."""
         built = time.perf_counter()
-        meshes = self._scene_meshes(drawn)
-        instances, top_nodes, materials = self._instances(drawn, view, meshes)
+        keys, by_key, models = self._placed(drawn)
+        meshes = self._scene_meshes(by_key)
+        instances, top_nodes, materials = self._instances(drawn, keys, models, view, meshes)
         gpu = self._mesh_gpu
         blas = len(meshes.nodes)
         if gpu is None or gpu[0] is not meshes or gpu[1].size < 32 * (blas + len(top_nodes)):
@@ -507,10 +575,10 @@ class RayTracer:
 
     def _dispatch_rays(self, group: wgpu.GPUBindGroup, count: int) -> None:
         """Submit the trace kernel over `count` rays (waits for nothing)."""
-        workgroups = -(-count // bindings.TRACE_WORKGROUP)
-        if workgroups > 65535:
+        if count > MAX_RAYS:
             raise RayTracerError(f"{count} rays are more than one dispatch takes: use a "
                                  f"smaller --size")
+        workgroups = -(-count // bindings.TRACE_WORKGROUP)
         encoder = self.device.create_command_encoder()
         compute = encoder.begin_compute_pass()
         compute.set_pipeline(self._rays_kernel)

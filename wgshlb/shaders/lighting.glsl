@@ -1,8 +1,9 @@
 // Lighting helpers with Ds's conventions, for the method code to call.
 
-// The view vector V at a view-space point P: from the eye towards P.
+// The view vector V at a view-space point P: from the eye towards P; in the ray tracer,
+// the direction of the ray whose hit is shaded, a reflected ray's at a bounce.
 vec3 viewVector(vec3 P) {
-    return camera.projectionType == 0 ? normalize(P) : camera.viewDir;
+    return $view_vector;
 }
 
 // The unit surface normal facing the viewer (Ds lights both sides: a normal pointing

@@ -29,6 +29,9 @@ vec2 wgshlb_texcoords[4];
 #define gTexCoord wgshlb_texcoords[wgshlb_at]
 // The hit's geometric normal (view space, unit): shadow rays start off the surface.
 vec3 wgshlb_faceNormal;
+// The shaded ray's unit direction, towards the hit: viewVector's V (and so the side
+// shadingNormal faces), the camera's for a camera ray, the mirror's for a reflected one.
+vec3 wgshlb_incoming;
 vec4 wgshlb_sampled;
 
 // Implicit-LOD sampling is refused in compute. A fragment shader's level of detail
@@ -113,6 +116,7 @@ void main() {
     vec3 plane = cross(vb - va, vc - va);
     wgshlb_faceNormal = length(plane) > 0.0 ? normalize(plane) : vec3(0.0, 0.0, 1.0);
     Ray ray = wgshlb_ray(index);
+    wgshlb_incoming = normalize(ray.directionMax.xyz);
     if (ray.cone.z != 0.0) {
         // A camera ray: its quad's rays met on the triangle's plane (cone.z - 1 and cone.w:
         // the pixel's column and row in its quad; the rasterizer's derivatives are coarse,
