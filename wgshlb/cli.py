@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import sys
 import time
@@ -16,6 +17,7 @@ import numpy as np
 
 from wgshlb import __version__, files
 from wgshlb.__main__ import interrupted
+from wgshlb.budget import DEFAULT_BUDGET, MIB, BudgetError, MemoryBudget
 from wgshlb.diagnostics import Diagnostic, DiagnosticError
 from wgshlb.glsl.assemble import AssembledShader, assemble_fragment
 from wgshlb.glsl.compile import CompilerUnavailable, IsolatedCompiler
@@ -32,7 +34,14 @@ from wgshlb.render.gl_renderer import GL_LAYOUTS, GlBackendError, GlRenderer
 from wgshlb.render.nan_check import check_non_finite
 from wgshlb.render.output import write_float, write_png
 from wgshlb.render.raytracer import RayTracer, RayTracerError
-from wgshlb.render.renderer import BINDINGS, FrameSource, FrameStats, RenderedFrame, Renderer
+from wgshlb.render.renderer import (
+    BINDINGS,
+    FrameSource,
+    FrameStats,
+    RenderedFrame,
+    Renderer,
+    frame_bytes,
+)
 from wgshlb.session import Session
 from wgshlb.texture.texture import default_problems
 
@@ -276,6 +285,34 @@ def _root(args: argparse.Namespace) -> Path | None:
     return args.root.resolve()
 
 
+def _open_session(args: argparse.Namespace, cache: ParseCache | None,
+                  root: Path | None) -> Session:
+    """The scene the command names, under --root and --memory-budget."""
+    return Session.open(args.scene, cache, root, memory_budget=args.memory_budget * MIB)
+
+
+def _memory_budget(text: str) -> int:
+    """--memory-budget MIB: a positive whole number of MiB."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of MiB, got {text!r}"
+                                         ) from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1 MiB, got {value}")
+    return value
+
+
+def _add_loading_options(command: argparse.ArgumentParser, root_help: str) -> None:
+    """--root and --memory-budget: what a scene may reach and take, for every command that
+    loads one."""
+    command.add_argument("--root", type=Path, metavar="DIR", help=root_help)
+    command.add_argument("--memory-budget", type=_memory_budget, metavar="MIB",
+                         default=DEFAULT_BUDGET // MIB,
+                         help=f"the memory the scene's textures, meshes, BVHs and frame "
+                              f"buffers may take together (default {DEFAULT_BUDGET // MIB})")
+
+
 def _check_outputs(args: argparse.Namespace) -> None:
     """Refuse outputs that cannot be written before any work is done. The file checks
     come first: `-o /dev/full` is better told it is a device than to end in .png."""
@@ -330,7 +367,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     root = _root(args)
     _check_outputs(args)
     cache = default_cache()
-    session = Session.open(args.scene, cache, root)
+    session = _open_session(args, cache, root)
     _print_diagnostics(session.file.warnings)
     width, height = args.size or session.scene.size
     # Scenes under --root are untrusted: every shader goes through the worker.
@@ -341,13 +378,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         return _render_gl(args, session, cache, width, height)
     with _early_compiler(session, proven, args.binding == "batched") as compiler, \
             Renderer(binding=args.binding, compiler=compiler, proven=proven) as renderer:
-        largest = renderer.device.limits["max-texture-dimension-2d"]
-        if max(width, height) > largest:
-            limit = f"this adapter's images are at most {largest} pixels a side"
-            if args.size:
-                raise UsageError(f"--size {width} {height}: {limit}")
-            session.file.error(("size",), f"size: {width} x {height} is too large: {limit}")
-            session.file.raise_errors()
+        with session.loading() as budget:
+            _check_size(args, session, renderer, width, height, budget)
         frame = renderer.render(session.scene, session.actors, width, height, args.msaa)
         timings = _timed_frames(renderer, session, width, height, args)
         reports = (check_non_finite(renderer, session.scene, session.actors,
@@ -356,12 +388,35 @@ def cmd_render(args: argparse.Namespace) -> int:
     return _write_render(args, cache, frame, timings, reports, width, height)
 
 
+def _check_size(args: argparse.Namespace, session: Session, source: FrameSource, width: int,
+                height: int, budget: MemoryBudget) -> None:
+    """Refuse, before drawing, a frame over the backend's limits (a usage error for --size,
+    else at the scene's `size` key) or one whose buffers would pass the memory budget
+    (Session.loading's, which then holds them)."""
+    msaa = getattr(args, "msaa", 1)
+    limit = source.size_problem(width, height, msaa)
+    if limit is None:
+        try:
+            budget.reserve(("frame", type(source).__name__),
+                           f"a frame of {width} x {height} (msaa {msaa})",
+                           frame_bytes(source, width, height, msaa))
+            return
+        except BudgetError as error:
+            limit = str(error)
+    if args.size:
+        raise UsageError(f"--size {width} {height}: {limit}")
+    session.file.error(("size",), f"size: {width} x {height} is too large: {limit}")
+    session.file.raise_errors()
+
+
 def _render_gl(args: argparse.Namespace, session: Session, cache: ParseCache | None, width: int,
                height: int) -> int:
     """`render --backend gl`: the same plan through OpenGL (render/gl_renderer.py)."""
     if args.msaa != 1:
         raise UsageError("--backend gl renders without MSAA: use --msaa 1")
     with GlRenderer(args.gl_layout) as renderer:
+        with session.loading() as budget:
+            _check_size(args, session, renderer, width, height, budget)
         frame = renderer.render(session.scene, session.actors, width, height)
         timings = _timed_frames(renderer, session, width, height, args)
         reports = (check_non_finite(renderer, session.scene, session.actors,
@@ -385,7 +440,9 @@ def _render_traced(args: argparse.Namespace, session: Session, cache: ParseCache
         raise DiagnosticError(problems)
     with RayTracer(shadows=not args.no_shadows, bounces=args.bounces,
                    reflectivity=session.reflectivity()) as tracer:
-        frame = tracer.render(session.scene, session.actors, width, height, args.msaa)
+        with session.loading() as budget:  # the frame's buffers, then the BVHs
+            _check_size(args, session, tracer, width, height, budget)
+            frame = tracer.render(session.scene, session.actors, width, height, args.msaa)
         traced = tracer.last_stats  # of the whole frame (--check-nan draws parts)
         timings = _timed_frames(tracer, session, width, height, args)
         reports = (check_non_finite(tracer, session.scene, session.actors,
@@ -429,16 +486,20 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     if args.size and min(args.size) < 1:
         raise UsageError(f"--size must be positive, got {args.size[0]} {args.size[1]}")
-    if args.tolerance < 0:
-        raise UsageError(f"--tolerance must be at least 0, got {args.tolerance}")
+    if not (math.isfinite(args.tolerance) and args.tolerance >= 0):  # NaN compares false
+        raise UsageError(f"--tolerance must be a finite number >= 0, got {args.tolerance}")
     files.check_output(args.output)
     if not args.output.name.lower().endswith(".png"):
         raise UsageError(f"-o {args.output}: the image is written as PNG; name it OUT.png")
-    session = Session.open(args.scene, default_cache(), _root(args))
+    session = _open_session(args, default_cache(), _root(args))
     _print_diagnostics(session.file.warnings)
     width, height = args.size or session.scene.size
-    result = compare_backends(session.scene, session.actors, session.materials, width, height,
-                              args.gl_layout)
+    with Renderer() as vulkan, GlRenderer(args.gl_layout) as gl:
+        with session.loading() as budget:
+            for source in (vulkan, gl):
+                _check_size(args, session, source, width, height, budget)
+        result = compare_backends(vulkan, gl, session.scene, session.actors, session.materials,
+                                  width, height)
     print(f"vulkan against gl ({args.gl_layout} material blocks), {width}x{height}:")
     rows = result.overall.rows("overall")
     for name, found in result.materials.items():
@@ -463,7 +524,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
         if not args.screenshot.name.lower().endswith(".png"):
             raise UsageError(f"--screenshot {args.screenshot}: the picture is written as PNG; "
                              "name it OUT.png")
-    session = Session.open(args.scene, default_cache(), _root(args))
+    session = _open_session(args, default_cache(), _root(args))
     _print_diagnostics(session.file.warnings)
     from wgshlb.editor.window import WindowError, run_editor  # imgui only for the editor
 
@@ -548,9 +609,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "1) for materials with trace = { reflectivity = R }")
     render.add_argument("--check-nan", action="store_true",
                         help="report materials whose output has NaN or Inf (exit 1 if any)")
-    render.add_argument("--root", type=Path, metavar="DIR",
-                        help="every path the scene names (the scene too) must resolve "
-                             "inside DIR: for scenes you did not write")
+    _add_loading_options(render, "every path the scene names (the scene too) must resolve "
+                                 "inside DIR: for scenes you did not write")
     render.set_defaults(run=cmd_render)
 
     compare = commands.add_parser("compare", help="render a scene through Vulkan and OpenGL "
@@ -564,8 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
                          help="exit 1 when the largest difference is over it (default 1/255)")
     compare.add_argument("--gl-layout", choices=GL_LAYOUTS, default="std140",
                          help=GL_LAYOUT_HELP)
-    compare.add_argument("--root", type=Path, metavar="DIR",
-                         help="every path the scene names must resolve inside DIR")
+    _add_loading_options(compare, "every path the scene names must resolve inside DIR")
     compare.set_defaults(run=cmd_compare)
 
     edit = commands.add_parser("edit", help="edit a scene's materials live in a window")
@@ -574,8 +633,7 @@ def build_parser() -> argparse.ArgumentParser:
     edit.add_argument("--screenshot", type=Path, metavar="OUT.png",
                       help="open the window, draw the scene and panels, write its pixels "
                            "to OUT.png and exit")
-    edit.add_argument("--root", type=Path, metavar="DIR",
-                      help="every path the scene names must resolve inside DIR")
+    _add_loading_options(edit, "every path the scene names must resolve inside DIR")
     edit.set_defaults(run=cmd_edit)
     return parser
 
@@ -614,7 +672,7 @@ def _main(argv: list[str] | None) -> int:
         _print_diagnostics(error.diagnostics)
         return 1
     except (CompilerUnavailable, NoAdapterError, files.FileError, GlUnavailable,
-            GlBackendError, RayTracerError) as error:
+            GlBackendError, RayTracerError, BudgetError) as error:
         print(f"wgshlb: {error}", file=sys.stderr)
         return 1
     except BrokenPipeError:  # before OSError, which it is a kind of

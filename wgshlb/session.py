@@ -11,7 +11,9 @@ Edits (`set_value`, `set_shader`, `assign`, `add_material`, `remove_material`,
 - A refused edit raises and changes nothing. An unknown name is a KeyError. A value a
   property does not take is a MaterialValueError (MaterialValuesError for
   `add_material`'s values). Any other refusal (a name in use, a material still used, a
-  bad mesh or vector, a camera or light value, no light at an index) is a SessionError.
+  bad mesh or vector, a camera or light value, no actor or light at an index: indices
+  run from 0, none from the end, a shader whose default image cannot be used) is a
+  SessionError. Under a root, no file outside it is opened, whatever edit names it.
 - Each completed edit that changed something is one undo step. An edit that changed
   nothing, such as a value written again or a refused edit, adds no step.
 - `with session.edit("drag Shine"):` makes every edit inside one step, so a slider drag
@@ -51,8 +53,8 @@ Values equal to their default are otherwise left out, which keeps files small. L
 the file gives the same bytes either way. A material that is never edited keeps its
 values as the file wrote them. A texture value is its file relative to the scene file,
 with the settings that differ from a file's defaults (`scene_file.texture_toml`); so the
-session takes texture values as the scene file does (paths relative to it, inside the
-root) and refuses one made from an array, which a scene file could not name.
+session takes texture values as the scene file does (`scene_file.scene_texture`: paths
+relative to it, inside the root; no arrays, which a scene file could not save).
 
 `reload(path)` checks a changed `.shlb` file again (parse, semantics, names unique
 across the library, and the session's `checker` when one is given, such as a GLSL
@@ -85,7 +87,7 @@ import itertools
 import os
 import weakref
 from collections.abc import Callable, Iterable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import TypeVar
@@ -93,6 +95,7 @@ from typing import TypeVar
 import numpy as np
 
 from wgshlb import files
+from wgshlb.budget import DEFAULT_BUDGET, MemoryBudget
 from wgshlb.diagnostics import Diagnostic, at
 from wgshlb.language.cache import ParseCache
 from wgshlb.language.library import FileResult, Library, check_file, read_source
@@ -109,7 +112,7 @@ from wgshlb.scene.build import (
     lod_kind,
     render_actor,
 )
-from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError
+from wgshlb.scene.meshes import BUILTIN_MESHES, MeshData, MeshError, mesh_bytes
 from wgshlb.scene.model import Actor, Camera, Light, MaterialSpec, Scene
 from wgshlb.scene.scene_file import (
     Report,
@@ -117,10 +120,17 @@ from wgshlb.scene.scene_file import (
     read_camera,
     read_light,
     save_scene,
+    scene_texture,
     texture_toml,
     toml_value,
 )
-from wgshlb.texture.texture import Texture, TextureValueError, default_problems, texture_value
+from wgshlb.texture.texture import (
+    Texture,
+    TextureValueError,
+    budget_key,
+    default_problems,
+    texture_bytes,
+)
 
 ShaderCheck = Callable[[Shader], list[Diagnostic]]
 ActorRef = int | str  # an index into `actors`, or an actor's name
@@ -135,6 +145,11 @@ _NAME_REFUSED = set('.[]"\\')
 
 class SessionError(ValueError):
     """An edit the session refuses; nothing was changed."""
+
+
+class NoSuchIndex(SessionError, IndexError):
+    """An actor or light index outside the scene's (negative ones too): a SessionError
+    like every refused edit, and the IndexError a sequence gives."""
 
 
 @dataclass
@@ -219,6 +234,15 @@ def _rebased_textures(values: Mapping[str, object], shader: Shader,
     return rebased
 
 
+def _scene_index(what: str, index: object, count: int) -> int:
+    """`index` among `count` actors or lights: 0 up to count - 1, none counted from the
+    end, so that a message names the thing as the scene file does (actors[2]); a
+    SessionError otherwise."""
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < count:
+        raise NoSuchIndex(f"no {what} {index!r} (the scene has {count})")
+    return index
+
+
 def _only(values: Mapping[str, object], names: Iterable[str]) -> dict:
     keep = set(names)
     return {k: v for k, v in values.items() if k in keep}
@@ -245,7 +269,8 @@ class Session:
     """The live state of one scene; see the module's docstring for the rules."""
 
     def __init__(self, built: BuiltScene, path: Path, cache: ParseCache | None = None,
-                 root: Path | None = None, checker: ShaderCheck | None = None) -> None:
+                 root: Path | None = None, checker: ShaderCheck | None = None,
+                 memory_budget: int = DEFAULT_BUDGET) -> None:
         self.library: Library = built.library
         self.file = built.file  # the scene file as loaded: reports errors at its keys
         self.scene: Scene = built.file.scene
@@ -255,6 +280,7 @@ class Session:
         self.folder = built.file.folder
         self.cache = cache
         self.root = root
+        self.memory_budget = memory_budget  # bytes; see loading()
         self.checker = checker
         self.broken: dict[str, list[Diagnostic]] = {}  # file -> its last failed reload
         # Every Material the live scene or the history holds, with its spec. Weak: a
@@ -276,11 +302,28 @@ class Session:
 
     @classmethod
     def open(cls, path: Path, cache: ParseCache | None = None, root: Path | None = None,
-             checker: ShaderCheck | None = None) -> Session:
+             checker: ShaderCheck | None = None,
+             memory_budget: int = DEFAULT_BUDGET) -> Session:
         """Load and build a scene file (raises DiagnosticError listing every problem).
-        With a root, every path the scene names must resolve inside it."""
-        built = build_scene(load_scene(Path(path), root), cache, root)
-        return cls(built, Path(path), cache, root, checker)
+        With a root, every path the scene names must resolve inside it; what it loads must
+        fit `memory_budget` bytes (wgshlb.budget)."""
+        with MemoryBudget(memory_budget).active():
+            built = build_scene(load_scene(Path(path), root), cache, root)
+        return cls(built, Path(path), cache, root, checker, memory_budget)
+
+    def loading(self) -> AbstractContextManager[MemoryBudget]:
+        """The memory budget an edit or a render loads under, active for the block: the
+        session's limit, with what the live scene holds already counted."""
+        held = MemoryBudget(self.memory_budget)
+        for actor in self.actors:
+            mesh = actor.mesh
+            held.hold(mesh, f"mesh {actor.mesh_key}",
+                      mesh_bytes(mesh.vertex_count, mesh.indices.size // 3))
+        for material in self.materials.values():
+            for texture in material.textures.values():
+                held.hold(budget_key(texture), f"image {texture.image.source}",
+                          texture_bytes(texture))
+        return held.active()
 
     # --- history ---
 
@@ -434,20 +477,28 @@ class Session:
             raise KeyError(f"no material '{name}' (the scene has: {known})") from None
 
     def _shader(self, name: str) -> Shader:
+        """A library shader for a material to take. A shader the scene did not use when it
+        was loaded had its default images checked by nobody: one that cannot be used (such
+        as one outside the root, which is not opened) refuses it with a SessionError."""
         try:
-            return self.library.shaders[name]
+            shader = self.library.shaders[name]
         except KeyError:
             known = ", ".join(sorted(self.library.shaders)) or "none"
             raise KeyError(f"unknown shader '{name}' (the library has: {known})") from None
+        with self.loading():
+            problems = default_problems(shader, self.root)
+        if problems:
+            raise SessionError(f"shader '{name}' cannot be used: " + "; ".join(
+                f"{p.path}:{p.line}:{p.col}: {p.message}" for p in problems))
+        return shader
 
     def actor_index(self, actor: ActorRef) -> int:
-        """The index of an actor given by index or by name (a name must be unique)."""
+        """The index of an actor given by index (0 up to the count, none from the end) or
+        by name (a name must be unique)."""
         if isinstance(actor, bool) or not isinstance(actor, int | str):
             raise TypeError(f"an actor is an index or a name, got {actor!r}")
         if isinstance(actor, int):
-            if not -len(self.actors) <= actor < len(self.actors):
-                raise IndexError(f"no actor {actor}: the scene has {len(self.actors)}")
-            return actor % len(self.actors)
+            return _scene_index("actor", actor, len(self.actors))
         found = [i for i, a in enumerate(self.actors) if a.name == actor]
         if not found:
             raise KeyError(f"no actor named '{actor}'")
@@ -489,7 +540,7 @@ class Session:
         """A new material at the end, from the shader's defaults and `values` (checked as
         a whole, as a scene file's are: MaterialValuesError names every problem)."""
         self._check_material_name(name)
-        material = Material(self._shader(shader))
+        material = Material(self._shader(shader), self.root)
         if values:
             material.update({k: self._scene_texture(material, k, v) if k in material.textures
                              else v for k, v in values.items()})
@@ -592,7 +643,8 @@ class Session:
         if not isinstance(mesh, str):
             raise SessionError(f"actor '{name}'.mesh: expected a string, got {mesh!r}")
         try:
-            return load_mesh(self.folder, mesh, tessellation, self._meshes, self.root)
+            with self.loading():
+                return load_mesh(self.folder, mesh, tessellation, self._meshes, self.root)
         except MeshError as error:
             raise SessionError(f"actor '{name}'.mesh: {error}") from None
 
@@ -705,10 +757,7 @@ class Session:
     def light(self, index: int) -> Light:
         """The scene model's light at `index` (0 up to the count; no index from the end,
         so that messages name the light as the scene file does)."""
-        count = len(self.scene.lights)
-        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < count:
-            raise SessionError(f"no light {index!r} (the scene has {count})")
-        return self.scene.lights[index]
+        return self.scene.lights[_scene_index("light", index, len(self.scene.lights))]
 
     @staticmethod
     def _checked(read: Callable[[Report], _Read]) -> _Read:
@@ -727,7 +776,8 @@ class Session:
         current = material[name]
         assert isinstance(current, Texture)
         try:
-            texture = texture_value(value, current, self.folder, self.root)
+            with self.loading():
+                texture = scene_texture(value, current, self.folder, self.root)
         except TextureValueError as error:
             raise MaterialValueError(name, str(error)) from None
         if texture.path is None and texture != self._default(material.shader)[name]:
@@ -738,7 +788,7 @@ class Session:
     def _default(self, shader: Shader) -> Material:
         cached = self._defaults.get(id(shader))
         if cached is None or cached[0] is not shader:
-            cached = self._defaults[id(shader)] = (shader, Material(shader))
+            cached = self._defaults[id(shader)] = (shader, Material(shader, self.root))
         return cached[1]
 
     def _spec_values(self, material: Material, previous: Mapping[str, object],
@@ -828,10 +878,15 @@ class Session:
     def reload(self, path: Path | str) -> ReloadResult:
         """Check one of the scene's `.shlb` files again and move the materials on its
         shaders to the new versions; on errors, change nothing and return them. Refused
-        inside an open edit (a drag): reload after it."""
+        inside an open edit (a drag): reload after it. A file the scene loaded that is
+        gone now is one of its files still: its diagnostics say it cannot be read."""
         self._outside_edit("reload")
+        fault = files.path_fault(path)
+        if fault is not None:
+            raise KeyError(f"{files.shown_path(path)}: {fault}")
         target = os.path.realpath(path)
-        scene_files = [f for f in self.shader_files() if os.path.realpath(f) == target]
+        scene_files = [f for f in [*self.shader_files(), *map(Path, self.library.files)]
+                       if os.path.realpath(f) == target]
         if not scene_files:
             raise KeyError(f"{path} is not one of this scene's shader files (its shaders: "
                            f"{', '.join(self.scene.shaders)})")
@@ -908,7 +963,7 @@ class Session:
         version = newer(record.state.shader)
         if version is None:
             return record
-        scratch = Material(record.state.shader)
+        scratch = Material(record.state.shader, self.root)
         scratch.restore(record.state)
         switch = scratch.switch_shader(version)
         return _MaterialRecord(scratch.snapshot(), version.name,

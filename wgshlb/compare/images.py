@@ -56,17 +56,18 @@ class BackendComparison:
     heat: np.ndarray
 
 
-def compare_backends(scene: Scene, actors: list[RenderActor], materials: dict[str, Material],
-                     width: int, height: int, gl_layout: str = "std140") -> BackendComparison:
+def compare_backends(vulkan: Renderer, gl: GlRenderer, scene: Scene, actors: list[RenderActor],
+                     materials: dict[str, Material], width: int,
+                     height: int) -> BackendComparison:
     """`materials`: the scene's, by name (the names the rows show)."""
     names = {id(m): name for name, m in materials.items()}
-    with Renderer() as vulkan, GlRenderer(gl_layout) as gl:
-        def both(drawn: list[RenderActor]) -> tuple[np.ndarray, np.ndarray]:
-            return (vulkan.render(scene, drawn, width, height).image,
-                    gl.render(scene, drawn, width, height).image)
 
-        whole = both(actors)
-        found = {}
-        for material, own in each_material_alone(actors):
-            found[names.get(id(material), material.shader.name)] = difference(*both(own))
+    def both(drawn: list[RenderActor]) -> tuple[np.ndarray, np.ndarray]:
+        return (vulkan.render(scene, drawn, width, height).image,
+                gl.render(scene, drawn, width, height).image)
+
+    whole = both(actors)
+    found = {}
+    for material, own in each_material_alone(actors):
+        found[names.get(id(material), material.shader.name)] = difference(*both(own))
     return BackendComparison(difference(*whole), found, heat_map(*whole))

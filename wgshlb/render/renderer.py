@@ -140,6 +140,31 @@ class FrameSource(Protocol):
     def render(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
                msaa: int = 1) -> RenderedFrame: ...
 
+    # The bytes a frame's targets and buffers take per sample (see frame_bytes).
+    sample_bytes: int
+
+    def size_problem(self, width: int, height: int, msaa: int = 1) -> str | None:
+        """Why a frame of this size cannot be drawn here, naming the limit; else None."""
+        ...
+
+
+# Per pixel, whichever backend drew it: the float32 image read back, and its copy as an
+# array (the resolve target on MSAA is counted with the samples).
+_PIXEL_BYTES = 2 * 16
+
+
+def frame_bytes(source: FrameSource, width: int, height: int, msaa: int = 1) -> int:
+    """What drawing one frame takes: the source's per-sample targets and the image."""
+    return width * height * (msaa * source.sample_bytes + _PIXEL_BYTES)
+
+
+def adapter_size_problem(device: wgpu.GPUDevice, width: int, height: int) -> str | None:
+    """A frame's image over the largest texture the wgpu adapter makes, else None."""
+    largest = device.limits["max-texture-dimension-2d"]
+    if max(width, height) > largest:
+        return f"this adapter's images are at most {largest} pixels a side"
+    return None
+
 
 class Renderer:
     """Owns the GPU objects: pipelines, material and mesh buffers, frame blocks, targets.
@@ -229,6 +254,11 @@ class Renderer:
         """Shader name -> the diagnostics of its newest version that failed to compile,
         until a newer version compiles (background mode; blocking mode raises them)."""
         return self._programs.errors
+
+    sample_bytes = 16 + 4 + 16  # rgba32float color and depth32float; the MSAA resolve
+
+    def size_problem(self, width: int, height: int, msaa: int = 1) -> str | None:
+        return adapter_size_problem(self.device, width, height)
 
     def __enter__(self) -> Renderer:
         return self

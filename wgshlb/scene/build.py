@@ -22,8 +22,8 @@ from wgshlb.scene.meshes import (
     load_obj,
 )
 from wgshlb.scene.model import Actor
-from wgshlb.scene.scene_file import SceneFile
-from wgshlb.texture.texture import TextureValueError, default_problems, texture_value
+from wgshlb.scene.scene_file import SceneFile, scene_texture
+from wgshlb.texture.texture import TextureValueError, default_problems
 
 # Scenes are drawn through the default (vulkan) target: its template names are reserved.
 SCENE_RULES = DEFAULT_TARGET.language_rules
@@ -96,14 +96,14 @@ def build_materials(file: SceneFile, library: Library,
             checked.add(shader.name)
             file.diagnostics += default_problems(shader, root)
         try:
-            material = Material(shader)
+            material = Material(shader, root)
         except MaterialValueError:  # a default image: reported at its .shlb line above
             continue
         values = dict(spec.values)
         for key, texture in material.textures.items():
             if key in values:
                 try:
-                    values[key] = texture_value(values[key], texture, file.folder, root)
+                    values[key] = scene_texture(values[key], texture, file.folder, root)
                 except TextureValueError as error:
                     file.error(("materials", name, key), f"materials.{name}.{key}: {error}")
                     del values[key]

@@ -67,6 +67,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wgshlb import budget
 from wgshlb.scene.meshes import MeshData
 
 __all__ = ["MAX_BINS", "SMALL_NODE_SIZE", "Bvh", "build_bvh", "mesh_bvh", "triangle_bounds"]
@@ -434,11 +435,23 @@ def triangle_bounds(positions: np.ndarray, indices: np.ndarray) -> tuple[np.ndar
 _mesh_bvhs: weakref.WeakKeyDictionary[MeshData, Bvh] = weakref.WeakKeyDictionary()
 
 
+# Bytes per triangle a mesh's BVH keeps (its tree, and the ray tracer's packed triangles
+# and nodes, on the CPU and the GPU) and passes through while it is built (the binned SAH's
+# temporaries): measured on a level-8 sphere and a torus of 1M triangles (README, "Memory
+# budget"), rounded up.
+BVH_KEPT_PER_TRIANGLE = 150
+BVH_BUILDING_PER_TRIANGLE = 200
+
+
 def mesh_bvh(mesh: MeshData) -> Bvh:
     """The BVH over a mesh's triangles (primitive i is triangle i), built on first use and
-    cached for as long as the mesh lives."""
+    cached for as long as the mesh lives; its memory is reserved first on the active
+    budget (wgshlb.budget, which raises BudgetError)."""
     bvh = _mesh_bvhs.get(mesh)
     if bvh is None:
+        triangles = mesh.indices.size // 3
+        budget.reserve(("bvh", mesh), f"the BVH of a mesh of {triangles} triangles",
+                       BVH_KEPT_PER_TRIANGLE * triangles, BVH_BUILDING_PER_TRIANGLE * triangles)
         bvh = build_bvh(*triangle_bounds(mesh.positions, mesh.indices))
         _mesh_bvhs[mesh] = bvh
     return bvh

@@ -21,7 +21,7 @@ from types import ModuleType
 import numpy as np
 import numpy.typing as npt
 
-from wgshlb import files
+from wgshlb import budget, files
 from wgshlb.glsl.bindings import VERTEX_DTYPE
 
 __all__ = [
@@ -462,8 +462,49 @@ def _check_tessellation(kind: str, tessellation: int | None) -> int | None:
     return int(tessellation)
 
 
+# Bytes a mesh keeps per vertex and per triangle: its CPU arrays (position, normal, UV;
+# three uint32 indices) and the GPU's copy (VERTEX_DTYPE; the indices again).
+_CPU_VERTEX_BYTES = 32
+_TRIANGLE_BYTES = 12
+# The peak a built-in mesh's builder passes through (float64 temporaries, seam copies, the
+# finished arrays), per byte of its finished CPU arrays: measured at the highest
+# tessellations (README, "Memory budget"), rounded up; tests/test_budget.py holds the
+# estimate above the measured peak.
+_BUILD_PEAK = {"sphere": 10.0, "cylinder": 8.5, "cone": 8.5, "torus": 4.5, "box": 1.0,
+               "plane": 1.0}
+# Loading an OBJ through trimesh peaks at 10-14x the file's size (measured on 40 and 110 MB
+# files with and without normals and texture coordinates).
+OBJ_BUILD_PEAK = 16
+
+
+def builtin_counts(kind: str, level: int | None) -> tuple[int, int]:
+    """Upper bounds of the vertices and the triangles of a built-in mesh, from its
+    builder's formulas (the sphere's seam copies bounded by 4 * 2^level + 16)."""
+    if kind == "sphere":
+        assert level is not None
+        return 10 * 4**level + 4 * 2**level + 16, 20 * 4**level
+    if kind == "cylinder":
+        assert level is not None
+        return 4 * level + 4, 4 * level
+    if kind == "cone":
+        assert level is not None
+        return 3 * level + 2, 2 * level
+    if kind == "torus":
+        assert level is not None
+        minor = max(8, level // 2)
+        return (level + 1) * (minor + 1), 2 * level * minor
+    return (24, 12) if kind == "box" else (4, 2)
+
+
+def mesh_bytes(vertices: int, triangles: int) -> int:
+    """What a mesh keeps: its CPU arrays and the GPU's copy of them."""
+    return (vertices * (_CPU_VERTEX_BYTES + VERTEX_DTYPE.itemsize)
+            + triangles * 2 * _TRIANGLE_BYTES)
+
+
 def builtin_mesh(kind: str, tessellation: int | None = None) -> MeshData:
-    """Build one of :data:`BUILTIN_MESHES`.
+    """Build one of :data:`BUILTIN_MESHES`, its memory reserved first on the active
+    budget (wgshlb.budget).
 
     ``tessellation`` is the icosphere subdivision level for ``sphere`` (0..8) and the number
     of segments around for ``cylinder``, ``cone`` and ``torus`` (3..4096); ``None`` picks
@@ -472,6 +513,14 @@ def builtin_mesh(kind: str, tessellation: int | None = None) -> MeshData:
     if kind not in BUILTIN_MESHES:
         raise MeshError(f"unknown mesh kind {kind!r}, expected one of: {', '.join(BUILTIN_MESHES)}")
     level = _check_tessellation(kind, tessellation)
+    vertices, triangles = builtin_counts(kind, level)
+    arrays = vertices * _CPU_VERTEX_BYTES + triangles * _TRIANGLE_BYTES
+    name = f"mesh {kind}" if level is None else f"mesh {kind}:{level}"
+    try:
+        budget.reserve(("mesh", kind, level), name, mesh_bytes(vertices, triangles),
+                       int((_BUILD_PEAK[kind] - 1) * arrays))
+    except budget.BudgetError as error:
+        raise MeshError(str(error)) from None
     if kind == "box":
         return _box()
     if kind == "plane":
@@ -525,6 +574,11 @@ def _decode(data: bytes) -> str:
         # OBJ is ASCII apart from comments and names; accept legacy 8-bit encodings.
         return data.decode("latin-1")
 
+
+# A face's index 0 (of a vertex, texture coordinate or normal): OBJ counts from 1, and
+# trimesh would quietly take the last one instead.
+_ZERO_INDEX = re.compile(r"^[ \t]*f[ \t](?:[^\n#]*[ \t/])?(?P<index>[-+]?0+)(?=[/ \t\r#]|$)",
+                         re.MULTILINE)
 
 #: One object of an OBJ file: positions, faces, the file's normals, its texture coordinates.
 _Part = tuple[F64, I64, F64 | None, F64 | None]
@@ -589,13 +643,23 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
     (``vt``) are kept as the file gives them; faces without them get (0, 0), and a warning
     in :attr:`MeshData.warnings` says so. Vertices that no face uses are dropped.
     Raises :class:`MeshError` for a missing, unreadable or empty file, one that is not a
-    regular file, or one over ``files.OBJ_LIMIT`` bytes.
+    regular file, one over ``files.OBJ_LIMIT`` bytes, non-finite numbers, or a face index
+    0 (at its line and column).
     """
     path = Path(path)
 
-    def fail(reason: str) -> MeshError:
-        return MeshError(f"cannot read OBJ file {path}: {reason}")
+    def fail(reason: str, where: str = "") -> MeshError:
+        return MeshError(f"cannot read OBJ file {path}{where}: {reason}")
 
+    try:
+        key = ("mesh", "obj", os.path.realpath(path), os.stat(path).st_size)
+    except (OSError, ValueError):
+        key = ("mesh", "obj", str(path), 0)  # read_input says why it cannot be read
+    size = key[3]
+    try:
+        budget.reserve(key, f"OBJ file {path}", size, (OBJ_BUILD_PEAK - 1) * size)
+    except budget.BudgetError as error:
+        raise fail(str(error)) from None
     try:
         data = files.read_input(path, files.OBJ_LIMIT)
     except files.ReadError as error:
@@ -604,6 +668,12 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
         text = _decode(data)
     except ValueError as error:
         raise fail(str(error)) from error
+    zero = _ZERO_INDEX.search(text)
+    if zero is not None:
+        line = text.count("\n", 0, zero.start()) + 1
+        col = zero.start("index") - (text.rfind("\n", 0, zero.start()) + 1) + 1
+        raise fail(f"face index {zero['index']}: OBJ indices start at 1 (or count back "
+                   f"from -1)", f":{line}:{col}")
     try:
         import trimesh  # deferred: only OBJ loading needs it
     except ImportError as error:
@@ -622,14 +692,29 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
     offset = 0
     untextured = 0  # triangles in parts without texture coordinates
     for positions, faces, file_normals, file_uv in parts:
+        # Checked before any arithmetic on them: an inf or NaN would make numpy warn.
+        if faces.min() < 0 or faces.max() >= positions.shape[0]:
+            raise fail("a face refers to a vertex that does not exist")
+        for values, what in ((positions, "vertex positions"),
+                             (file_uv, "texture coordinates")):
+            if values is None:
+                continue
+            if not np.isfinite(values).all():
+                raise fail(f"it has non-finite {what}")
+            if np.abs(values).max() > np.finfo(np.float32).max:
+                raise fail(f"its {what} do not fit in float32")
         computed = _smooth_normals(positions, faces)
         if file_normals is None:
             normals = computed
         else:
+            # Finite and within float32 before the length is taken: squaring a larger
+            # component would overflow (and make numpy warn).
             usable = np.isfinite(file_normals).all(axis=1) & (
-                np.linalg.norm(file_normals, axis=1) > 1e-12
+                np.abs(file_normals).max(axis=1) <= np.finfo(np.float32).max
             )
-            normals = np.where(usable[:, None], file_normals, computed)
+            stored = np.where(usable[:, None], file_normals, 0.0)
+            usable &= np.linalg.norm(stored, axis=1) > 1e-12
+            normals = np.where(usable[:, None], stored, computed)
         if file_uv is None:
             file_uv = np.zeros((positions.shape[0], 2))
             untextured += faces.shape[0]
@@ -642,17 +727,6 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
     normals = np.concatenate(normals_list)
     texcoords = np.concatenate(texcoords_list)
     faces = np.concatenate(faces_list)
-
-    if faces.min() < 0 or faces.max() >= positions.shape[0]:
-        raise fail("a face refers to a vertex that does not exist")
-    if not np.isfinite(positions).all():
-        raise fail("it has non-finite vertex positions")
-    if np.abs(positions).max() > np.finfo(np.float32).max:
-        raise fail("its vertex positions do not fit in float32")
-    if not np.isfinite(texcoords).all():
-        raise fail("it has non-finite texture coordinates")
-    if np.abs(texcoords).max() > np.finfo(np.float32).max:
-        raise fail("its texture coordinates do not fit in float32")
 
     warnings: tuple[str, ...] = ()
     if untextured and not re.search(r"^\s*vt\s", text, re.MULTILINE):
@@ -674,4 +748,6 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
     normals = _normalize(normals)
     # A vertex touched only by degenerate triangles has no direction; give it +Y.
     normals[np.linalg.norm(normals, axis=1) == 0.0] = (0.0, 1.0, 0.0)
-    return _make(positions, normals, texcoords, faces, warnings)
+    mesh = _make(positions, normals, texcoords, faces, warnings)
+    budget.settle(key, mesh_bytes(mesh.vertex_count, faces.shape[0]))
+    return mesh

@@ -16,16 +16,23 @@ are linear (their numbers are what the shader reads back).
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from wgshlb import files
+from wgshlb import budget, files
 from wgshlb.diagnostics import Diagnostic, at
 from wgshlb.language.model import Shader, TextureProperty
-from wgshlb.texture.images import Image, ImageError, array_image, load_image, solid_image
+from wgshlb.texture.images import (
+    Image,
+    ImageError,
+    array_image,
+    load_image,
+    mip_chain_bytes,
+    solid_image,
+)
 
 FILTERS = ("linear", "nearest")
 WRAPS = ("repeat", "clamp", "mirror")
@@ -69,14 +76,41 @@ class Texture:
         return hash(self.key)
 
 
+# What a loaded image keeps, per byte of its RGBA8 mip chain: level 0 in the image cache
+# (3/4 of the chain) and the chain on the GPU; and what decoding it and making the chain
+# pass through on top (rendering one peaks at 2.1x its chain: README, "Memory budget").
+_IMAGE_KEPT = 1.75
+_IMAGE_BUILDING = 0.5
+
+
+def texture_bytes(texture: Texture) -> int:
+    """What a loaded texture keeps (see _IMAGE_KEPT)."""
+    return int(_IMAGE_KEPT * mip_chain_bytes(texture.image.width, texture.image.height))
+
+
+def budget_key(texture: Texture) -> Hashable:
+    """What the memory budget counts a texture's image under: its file (as load_image's
+    reservation does), else the image itself."""
+    return ("image", str(texture.path)) if texture.path is not None else texture.image
+
+
+def _reserve_image(resolved: Path) -> Callable[[str, int], None]:
+    """load_image's reservation of an image file on the active budget (wgshlb.budget)."""
+    def reserve(shown: str, chain: int) -> None:
+        budget.reserve(("image", str(resolved)), f"image {shown}", int(_IMAGE_KEPT * chain),
+                       int(_IMAGE_BUILDING * chain))
+    return reserve
+
+
 def file_texture(path: str | os.PathLike[str], base: Path, root: Path | None = None,
                  sampling: Sampling = Sampling()) -> Texture:
     """An image file's texture (sRGB: a color map), the path relative to `base`."""
     shown = os.fspath(path)
     try:
         resolved = files.confine(base / shown, root, shown=shown)
-        return Texture(load_image(resolved, shown=shown), True, sampling, shown, resolved)
-    except (files.PathRefused, ImageError) as error:
+        image = load_image(resolved, shown=shown, reserve=_reserve_image(resolved))
+        return Texture(image, True, sampling, shown, resolved)
+    except (files.PathRefused, ImageError, budget.BudgetError) as error:
         raise TextureValueError(str(error)) from None
 
 
