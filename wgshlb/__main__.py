@@ -34,14 +34,29 @@ def _unraisable(info: sys.UnraisableHookArgs) -> None:
         sys.__unraisablehook__(info)
 
 
+_sigint_received = False
+
+
+def _on_sigint(signum: int, frame: object) -> None:
+    """Python's own handler, which also remembers the signal came: a Ctrl-C inside an
+    extension's import can surface as an ImportError that carries no KeyboardInterrupt
+    (numpy's PyCapsule_Import of datetime), and that is still the user's Ctrl-C."""
+    global _sigint_received
+    _sigint_received = True
+    raise KeyboardInterrupt
+
+
 def main() -> int:
     sys.unraisablehook = _unraisable
     try:
+        import signal  # in here: a Ctrl-C during this import is caught below too
+
+        signal.signal(signal.SIGINT, _on_sigint)
         from wgshlb.cli import main as cli_main
 
         code = cli_main()
     except BaseException as error:
-        if not interrupted(error):
+        if not (interrupted(error) or _sigint_received):
             raise
         code = 130
     # CPython marks a KeyboardInterrupt that leaves any exec()'d string (dataclasses and
