@@ -134,7 +134,8 @@ def test_the_build_peak_the_budget_charges_bounds_the_measured_one(kind: str, le
     arrays = vertices * 32 + triangles * 12
     print(f"\n{kind}:{level}: build peak {measured / arrays:.2f}x its arrays "
           f"(charged {_BUILD_PEAK[kind]}x)")
-    assert measured <= _BUILD_PEAK[kind] * arrays
+    # 1 MiB for the allocator's granularity: a cone's largest mesh is 0.5 MB.
+    assert measured <= _BUILD_PEAK[kind] * arrays + MIB
 
 
 # --------------------------------------------------------------------------- scenes

@@ -470,7 +470,7 @@ _TRIANGLE_BYTES = 12
 # finished arrays), per byte of its finished CPU arrays: measured at the highest
 # tessellations (README, "Memory budget"), rounded up; tests/test_budget.py holds the
 # estimate above the measured peak.
-_BUILD_PEAK = {"sphere": 10.0, "cylinder": 8.5, "cone": 8.5, "torus": 4.5, "box": 1.0,
+_BUILD_PEAK = {"sphere": 10.0, "cylinder": 10.0, "cone": 10.0, "torus": 4.5, "box": 1.0,
                "plane": 1.0}
 # Loading an OBJ through trimesh peaks at 10-14x the file's size (measured on 40 and 110 MB
 # files with and without normals and texture coordinates).
@@ -635,35 +635,20 @@ def _trimesh_parts(trimesh: ModuleType, text: str) -> list[_Part]:
     return parts
 
 
-def load_obj(path: str | os.PathLike[str]) -> MeshData:
-    """Load a Wavefront OBJ file (all its objects merged) as one triangle mesh.
+class _ObjFailure:
+    """MeshError messages about one OBJ file: `cannot read OBJ file PATH[:LINE:COL]: ...`."""
 
-    Polygons are triangulated, vertex normals from the file are used where present (and
-    normalized), otherwise smooth angle-weighted normals are computed. Texture coordinates
-    (``vt``) are kept as the file gives them; faces without them get (0, 0), and a warning
-    in :attr:`MeshData.warnings` says so. Vertices that no face uses are dropped.
-    Raises :class:`MeshError` for a missing, unreadable or empty file, one that is not a
-    regular file, one over ``files.OBJ_LIMIT`` bytes, non-finite numbers, or a face index
-    0 (at its line and column).
-    """
-    path = Path(path)
+    def __init__(self, path: Path) -> None:
+        self.path = path
 
-    def fail(reason: str, where: str = "") -> MeshError:
-        return MeshError(f"cannot read OBJ file {path}{where}: {reason}")
+    def __call__(self, reason: str, where: str = "") -> MeshError:
+        return MeshError(f"cannot read OBJ file {self.path}{where}: {reason}")
 
-    try:
-        key = ("mesh", "obj", os.path.realpath(path), os.stat(path).st_size)
-    except (OSError, ValueError):
-        key = ("mesh", "obj", str(path), 0)  # read_input says why it cannot be read
-    size = key[3]
-    try:
-        budget.reserve(key, f"OBJ file {path}", size, (OBJ_BUILD_PEAK - 1) * size)
-    except budget.BudgetError as error:
-        raise fail(str(error)) from None
-    try:
-        data = files.read_input(path, files.OBJ_LIMIT)
-    except files.ReadError as error:
-        raise fail(error.reason) from None
+
+def _obj_text(path: Path, fail: _ObjFailure) -> str:
+    """The file's text (ReadError when it cannot be read); a face index 0 refused at its
+    line and column."""
+    data = files.read_input(path, files.OBJ_LIMIT)
     try:
         text = _decode(data)
     except ValueError as error:
@@ -674,6 +659,96 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
         col = zero.start("index") - (text.rfind("\n", 0, zero.start()) + 1) + 1
         raise fail(f"face index {zero['index']}: OBJ indices start at 1 (or count back "
                    f"from -1)", f":{line}:{col}")
+    return text
+
+
+def _checked_part(part: _Part, fail: _ObjFailure) -> None:
+    """Refuse a part's faces out of range and numbers that are not finite float32s, before
+    any arithmetic on them (an inf or NaN would make numpy warn)."""
+    positions, faces, _, file_uv = part
+    if faces.min() < 0 or faces.max() >= positions.shape[0]:
+        raise fail("a face refers to a vertex that does not exist")
+    for values, what in ((positions, "vertex positions"), (file_uv, "texture coordinates")):
+        if values is None:
+            continue
+        if not np.isfinite(values).all():
+            raise fail(f"it has non-finite {what}")
+        if np.abs(values).max() > np.finfo(np.float32).max:
+            raise fail(f"its {what} do not fit in float32")
+
+
+def _part_normals(positions: F64, faces: I64, file_normals: F64 | None) -> F64:
+    """The file's normals where usable, smooth angle-weighted ones elsewhere."""
+    computed = _smooth_normals(positions, faces)
+    if file_normals is None:
+        return computed
+    # Finite and within float32 before the length is taken: squaring a larger component
+    # would overflow (and make numpy warn).
+    usable = np.isfinite(file_normals).all(axis=1) & (
+        np.abs(file_normals).max(axis=1) <= np.finfo(np.float32).max
+    )
+    stored = np.where(usable[:, None], file_normals, 0.0)
+    usable &= np.linalg.norm(stored, axis=1) > 1e-12
+    return np.where(usable[:, None], stored, computed)
+
+
+def _merged(parts: list[_Part], fail: _ObjFailure) -> tuple[F64, F64, F64, I64, int]:
+    """The parts as one mesh's positions, normals, texture coordinates and faces, and the
+    count of triangles in parts without texture coordinates (given 0)."""
+    merged: list[tuple[F64, F64, F64, I64]] = []
+    offset = 0
+    untextured = 0
+    for part in parts:
+        _checked_part(part, fail)
+        positions, faces, file_normals, file_uv = part
+        if file_uv is None:
+            file_uv = np.zeros((positions.shape[0], 2))
+            untextured += faces.shape[0]
+        merged.append((positions, _part_normals(positions, faces, file_normals), file_uv,
+                       faces + offset))
+        offset += positions.shape[0]
+    positions, normals, texcoords, faces = (np.concatenate(column)
+                                            for column in zip(*merged, strict=True))
+    return positions, normals, texcoords, faces, untextured
+
+
+def _uv_warnings(path: Path, text: str, untextured: int, triangles: int) -> tuple[str, ...]:
+    if not untextured:
+        return ()
+    if not re.search(r"^\s*vt\s", text, re.MULTILINE):
+        return (f"OBJ file {path} has no texture coordinates (vt); they are all 0",)
+    # trimesh reads the `vt` of a group of faces (those of one `usemtl` material, all of
+    # them in a file without) only if every face refers to existing ones.
+    return (f"OBJ file {path} has no usable texture coordinates (vt) on {untextured} of its "
+            f"{triangles} triangles, as a group of faces gets them only if each of its "
+            "faces refers to existing ones; they are 0 there",)
+
+
+def load_obj(path: str | os.PathLike[str]) -> MeshData:
+    """Load a Wavefront OBJ file (all its objects merged) as one triangle mesh.
+
+    Polygons are triangulated, vertex normals from the file are used where present (and
+    normalized), otherwise smooth angle-weighted normals are computed. Texture coordinates
+    (``vt``) are kept as the file gives them; faces without them get (0, 0), and a warning
+    in :attr:`MeshData.warnings` says so. Vertices that no face uses are dropped.
+    Raises :class:`MeshError` for a missing, unreadable or empty file, one that is not a
+    regular file, one over ``files.OBJ_LIMIT`` bytes, non-finite numbers, or a face index
+    0 (at its line and column); its memory is reserved first on the active budget.
+    """
+    path = Path(path)
+    fail = _ObjFailure(path)
+    try:
+        key = ("mesh", "obj", os.path.realpath(path), os.stat(path).st_size)
+    except (OSError, ValueError):
+        key = ("mesh", "obj", str(path), 0)  # read_input says why it cannot be read
+    size = key[3]
+    try:
+        budget.reserve(key, f"OBJ file {path}", size, (OBJ_BUILD_PEAK - 1) * size)
+        text = _obj_text(path, fail)
+    except budget.BudgetError as error:
+        raise fail(str(error)) from None
+    except files.ReadError as error:
+        raise fail(error.reason) from None
     try:
         import trimesh  # deferred: only OBJ loading needs it
     except ImportError as error:
@@ -684,61 +759,8 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
         raise fail(f"malformed OBJ data ({_one_line(error)})") from error
     if not parts:
         raise fail("it contains no triangles")
-
-    positions_list: list[F64] = []
-    normals_list: list[F64] = []
-    texcoords_list: list[F64] = []
-    faces_list: list[I64] = []
-    offset = 0
-    untextured = 0  # triangles in parts without texture coordinates
-    for positions, faces, file_normals, file_uv in parts:
-        # Checked before any arithmetic on them: an inf or NaN would make numpy warn.
-        if faces.min() < 0 or faces.max() >= positions.shape[0]:
-            raise fail("a face refers to a vertex that does not exist")
-        for values, what in ((positions, "vertex positions"),
-                             (file_uv, "texture coordinates")):
-            if values is None:
-                continue
-            if not np.isfinite(values).all():
-                raise fail(f"it has non-finite {what}")
-            if np.abs(values).max() > np.finfo(np.float32).max:
-                raise fail(f"its {what} do not fit in float32")
-        computed = _smooth_normals(positions, faces)
-        if file_normals is None:
-            normals = computed
-        else:
-            # Finite and within float32 before the length is taken: squaring a larger
-            # component would overflow (and make numpy warn).
-            usable = np.isfinite(file_normals).all(axis=1) & (
-                np.abs(file_normals).max(axis=1) <= np.finfo(np.float32).max
-            )
-            stored = np.where(usable[:, None], file_normals, 0.0)
-            usable &= np.linalg.norm(stored, axis=1) > 1e-12
-            normals = np.where(usable[:, None], stored, computed)
-        if file_uv is None:
-            file_uv = np.zeros((positions.shape[0], 2))
-            untextured += faces.shape[0]
-        positions_list.append(positions)
-        normals_list.append(normals)
-        texcoords_list.append(file_uv)
-        faces_list.append(faces + offset)
-        offset += positions.shape[0]
-    positions = np.concatenate(positions_list)
-    normals = np.concatenate(normals_list)
-    texcoords = np.concatenate(texcoords_list)
-    faces = np.concatenate(faces_list)
-
-    warnings: tuple[str, ...] = ()
-    if untextured and not re.search(r"^\s*vt\s", text, re.MULTILINE):
-        warnings = (f"OBJ file {path} has no texture coordinates (vt); they are all 0",)
-    elif untextured:
-        # trimesh reads the `vt` of a group of faces (those of one `usemtl` material, all
-        # of them in a file without) only if every face refers to existing ones.
-        warnings = (
-            f"OBJ file {path} has no usable texture coordinates (vt) on {untextured} of its "
-            f"{faces.shape[0]} triangles, as a group of faces gets them only if each of its "
-            "faces refers to existing ones; they are 0 there",
-        )
+    positions, normals, texcoords, faces, untextured = _merged(parts, fail)
+    warnings = _uv_warnings(path, text, untextured, faces.shape[0])
 
     # Drop vertices that no face uses.
     used, remap = np.unique(faces.reshape(-1), return_inverse=True)
