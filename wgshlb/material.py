@@ -1,38 +1,7 @@
-"""A Material: one shader's property values, kept in the std140 bytes the GPU reads.
-
-Invariant: after every change, every value is within its current range, where a bound
-naming another property follows that property's value. Values are checked by the one
-rule of `wgshlb.language.values`.
-
-- `m[name] = value` (or `m.set(name, value)`) refuses a value outside its own range. When
-  the write moves a bound of other properties, those are clamped into their new range,
-  and `set` returns which ones changed; a write that would leave a dependent with an
-  empty range (min above max) is refused and changes nothing.
-- `m.update(values)` writes several values as a whole, as a scene file does: any order,
-  the result is checked once, and nothing is clamped. Every problem is reported, each at
-  the name that caused it, and nothing is written.
-- `m.set_shader(other)` keeps the values of properties with the same name and type that
-  fit the new ranges; the others take the new shader's defaults, clamped into range
-  where a kept bound asks for it. It returns the names of the values not kept.
-  `m.switch_shader(other)` does the same and says what happened to every value.
-- Parking: a value whose property the new shader lacks (by name and type: a property that
-  disappeared, or changed its type) is parked under (name, PropertyType). When a later
-  shader has a property of that name and type, and the shader left has none, the parked
-  value comes back, if it fits the new range; if it does not, the default is used and the
-  value stays parked. So a property that disappears for one reload, or a float turned
-  into an int and back, keeps the user's value (the loss users report against Godot:
-  godotengine/godot#87835, #64057, #55240, #11429). Parked values are not part of the
-  block and are not saved in scene files.
-- `m.snapshot()` / `m.restore(state)` capture and put back everything above (shader,
-  bytes, parked values) exactly; restoring counts as a change (`version` grows), so a
-  renderer uploads the restored bytes.
-- Texture properties are not in the block: `m[name]` is a Texture (wgshlb.texture), set
-  like a value (`m["albedoMap"] = "brick.png"`, a table of settings, an array, a Texture;
-  paths relative to the working folder) by the rule of wgshlb.texture.texture. They have
-  no range; shader switches keep and park them by name and type like values.
-- `Material(shader, root)`: every image file the Material opens (its shaders' default
-  images, at creation and on each switch, and the paths written to it) must resolve
-  inside `root`; one outside is refused before it is opened.
+"""A Material: one shader's property values, kept in the std140 bytes the GPU reads, every
+value within its current range after every change (the rule of wgshlb.language.values).
+Writes, clamping, whole updates, shader switches, parking, snapshots, textures and the
+root: README, "The renderer" (the Material API).
 """
 
 from __future__ import annotations

@@ -1,62 +1,6 @@
-"""Bounding volume hierarchies for the GPU compute ray tracer, built with vectorized numpy.
-
-The ray tracer uses two levels: a bottom level per mesh over its triangles
-(:func:`mesh_bvh`, in object space, cached per :class:`MeshData`), and a top level over the
-actors' boxes (:func:`build_bvh` on those boxes, rebuilt when actors move). Both are the
-same :class:`Bvh`: a binary tree over primitives given by their axis-aligned boxes.
-
-Layout
-    Flat arrays, node 0 the root. An inner node has ``count == 0`` and its two children at
-    ``first`` and ``first + 1`` (always adjacent, so a node needs no second child index). A
-    leaf holds ``count >= 1`` primitives, ``order[first : first + count]``. Each node's box
-    is the exact min/max of its primitives' float32 boxes (no rounding is involved), so
-    it holds them and its children's boxes. A child's index is above its parent's.
-
-Traversal (a small stack of node indices, for a ray's interval ``[t_min, t_best]``)
-    Push the root if its box is hit. Pop a node; skip it if its entry distance is now past
-    ``t_best``. At a leaf, intersect its primitives and shrink ``t_best`` to the nearest
-    hit. At an inner node, slab-test both children, ``first`` and ``first + 1``, against
-    ``[t_min, t_best]`` and push those hit, the one with the farther entry distance first:
-    the nearer is popped next, and its hits often let the farther be skipped. The stack
-    never holds more than the tree's depth plus one entries; meshes of a million
-    triangles give depths of 20 to 40, so 64 entries suit them (a kernel should still
-    guard against overflow).
-
-Cost model
-    The surface area heuristic with traversal cost 1 and intersection cost 1 per
-    primitive: splitting a node of box area A into children with n_l and n_r primitives and
-    box areas A_l and A_r costs ``1 + (A_l n_l + A_r n_r) / A``. Of the candidate planes a
-    split takes the one with the least ``A_l n_l + A_r n_r``; whether to split at all is the
-    leaf rule's call, not the cost's.
-
-Binning
-    A node's centroids are binned into ``bins`` equal bins along each axis of the
-    centroids' own bounding box; all three axes are evaluated, and the candidate planes
-    are the ``3 (bins - 1)`` between bins. The nodes of a tree level are binned together in
-    one pass over their primitives: bin counts by ``np.bincount`` and bin boxes by
-    ``np.minimum.at`` keyed by (bin, node) per axis, or, while the level's nodes are few,
-    keyed by cell of each node's 3-D grid of bins (one update per primitive instead of
-    three) and reduced to each axis's bins; then the boxes on either side of each plane
-    are running minima over the bins, and the costs of all planes of all nodes are
-    computed at once. The Python loops run over tree levels and bins, never over
-    primitives or nodes.
-
-Leaf rule and small nodes
-    A node with at most ``leaf_size`` primitives is a leaf; so is a larger one whose
-    centroids, ``(lower + upper) / 2`` in float64, all coincide: nothing separates them,
-    and this ends the build on duplicates. A level's bins cost ``3 bins`` cells a node
-    whatever its size, which the many small nodes near the leaves cannot repay, so nodes
-    of at most :data:`SMALL_NODE_SIZE` primitives are split more cheaply: at the middle of
-    their centroids' bounds along the longest axis (both sides are never empty), down to
-    the same leaf rule; so are larger ones whose centroids all fall into one bin along
-    every axis (distinct centroids a few float32 ulps apart). Next to splitting every node
-    by SAH, trees come out about 5 % higher in SAH cost and build 1.7 to 3.6 times as fast
-    (measured on random triangle soups, an icosphere and clustered triangles).
-
-An empty input (no primitives) gives a single leaf with ``count == 0`` and the inverted
-box ``lower = +inf``, ``upper = -inf``. A slab test that picks each axis's near plane by the
-ray direction's sign rejects it; the common one taking min and max of the two planes' t
-does not (it reads the box as all space), but with no primitives nothing is hit anyway.
+"""Bounding volume hierarchies for the ray tracer, built with vectorized numpy: one Bvh per
+mesh over its triangles (mesh_bvh, cached) and one over the actors' boxes each frame. The
+layout, traversal, cost model, binning and leaf rule: README, "Ray tracing" ("The BVH").
 """
 
 from __future__ import annotations
