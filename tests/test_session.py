@@ -17,9 +17,8 @@ from conftest import ROOT, require_adapter
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from wgshlb.diagnostics import Diagnostic, SourceFile, at
+from wgshlb.diagnostics import SourceFile
 from wgshlb.language.library import Library
-from wgshlb.language.model import Shader
 from wgshlb.language.types import PropertyType
 from wgshlb.material import Material, MaterialValueError, MaterialValuesError
 from wgshlb.render.frame_data import lights_record, lights_sent
@@ -304,47 +303,57 @@ def test_a_new_file_in_a_shader_folder_adds_its_shaders(tmp_path: Path) -> None:
     assert session.materials["m"]["c"].tolist() == [1.0, 1.0, 1.0, 1.0]  # c was kept
 
 
-def test_the_checker_can_refuse_a_file(tmp_path: Path) -> None:
-    good = shader_text("        color c")
-    checked: list[str] = []
-
-    def checker(shader: Shader) -> list[Diagnostic]:
-        checked.append(shader.name)
-        return [at(shader.source, shader.offset, "refused by the checker")] \
-            if "refuse" in shader.source.text else []
-
-    scene = one_shader_scene(tmp_path, good)
-    session = Session.open(scene, checker=checker)
-    shader = session.materials["m"].shader
+def test_a_refused_file_changes_nothing_and_a_good_one_replaces_only_what_changed(
+        tmp_path: Path) -> None:
+    """The library's own rules refuse a file (here a name declared twice, at the second
+    declaration's line) and nothing changes; once it passes, its shaders are replaced,
+    and reloading the same text again keeps their objects."""
+    good, other = shader_text("        color c"), shader_text("        color d", name="U")
+    session = Session.open(one_shader_scene(tmp_path, good + other))
+    shader, first_u = session.materials["m"].shader, session.library.shaders["U"]
     path = tmp_path / "s.shlb"
-    path.write_text(good + "// refuse\n")
+    path.write_text(good + other + shader_text("        color e", name="U"))
     result = session.reload(path)
-    assert [d.message for d in result.diagnostics] == ["refused by the checker"]
-    assert session.materials["m"].shader is shader
-    path.write_text(good + "// fine\n")
-    assert session.reload(path).ok and checked == ["S", "S"]
+    line = (good + other).count("\n") + 1
+    assert [(d.path, d.line) for d in result.diagnostics] == [(str(path), line)]
+    assert result.diagnostics[0].message.startswith("duplicate shader name 'U'")
+    assert session.materials["m"].shader is shader and session.library.shaders["U"] is first_u
+    path.write_text(shader_text("        color k") + other)
+    result = session.reload(path)
+    assert result.ok and result.updated == ["S", "U"]
+    new = dict(session.library.shaders)
+    assert new["U"] is not first_u and session.materials["m"].shader is new["S"] is not shader
+    result = session.reload(path)
+    assert result.ok and result.unchanged == ["S", "U"] and result.updated == []
+    assert session.library.shaders == new and all(
+        session.library.shaders[n] is s for n, s in new.items())
 
 
 def test_a_glsl_error_found_by_the_compiler_keeps_the_last_good_version(tmp_path: Path) -> None:
-    """With the isolated compiler as checker, an error naga finds in method code is
-    reported at its .shlb line and nothing changes."""
+    """The Session checks the language; an error naga finds in method code is the
+    renderer's to find: reported at its .shlb line while the last good version draws."""
     require_adapter()
-    from wgshlb.glsl.assemble import assemble_fragment
-    from wgshlb.glsl.compile import IsolatedCompiler
+    red = shader_text("        color c {rgb(1, 0, 0)}")
+    session = Session.open(one_shader_scene(tmp_path, red))
+    path = tmp_path / "s.shlb"
+    with Renderer(background=True) as renderer:
+        def centre() -> list[float]:
+            frame = renderer.render(session.scene, session.actors, 32, 32)
+            return np.round(frame.image[16, 16], 4).tolist()
 
-    good = shader_text("        color c")
-    with IsolatedCompiler() as compiler:
-        session = Session.open(one_shader_scene(tmp_path, good),
-                               checker=lambda s: compiler.compile(assemble_fragment(s)))
-        shader = session.materials["m"].shader
-        path = tmp_path / "s.shlb"
+        centre()
+        assert renderer.wait_for_shaders(timeout=120)
+        assert centre() == [1.0, 0.0, 0.0, 1.0]
         path.write_text(shader_text(
-            "        color c", main="Method {\n color MainShader() {\n"
-                                    " return material.c * undefinedThing;\n }\n }"))
-        result = session.reload(path)
-    assert not result.ok and result.diagnostics[0].path == str(path)
-    assert result.diagnostics[0].line == 9, result.diagnostics[0].format()
-    assert session.materials["m"].shader is shader
+            "        color c {rgb(1, 0, 0)}",
+            main="Method {\n color MainShader() {\n return material.c * undefinedThing;\n }"
+                 "\n }"))
+        assert session.reload(path).ok
+        centre()
+        assert renderer.wait_for_shaders(timeout=120)
+        assert centre() == [1.0, 0.0, 0.0, 1.0]
+        (error,) = renderer.shader_errors["S"]
+    assert error.path == str(path) and error.line == 9, error.format()
 
 
 def test_undo_after_a_reload_uses_the_new_version(tmp_path: Path) -> None:
@@ -714,7 +723,7 @@ def test_every_float32_value_saves_as_a_number_that_loads_the_same_bytes(value: 
 def test_unsaved_changes(demo: Session, tmp_path: Path) -> None:
     assert not demo.has_unsaved_changes
     demo.set_value("phong", "Shine", 10.0)
-    assert demo.has_unsaved_changes and demo.dirty
+    assert demo.has_unsaved_changes
     demo.save(tmp_path / "demo.toml")
     assert not demo.has_unsaved_changes and demo.path == tmp_path / "demo.toml"
     demo.undo()

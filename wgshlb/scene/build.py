@@ -48,6 +48,9 @@ class RenderActor:
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     visible: bool = True
     lod: str | None = None  # a built-in mesh kind drawn at the level its size needs
+    # The scene actor this one is drawn from (what a Session edits and saves); None for
+    # one made without a scene file.
+    model: Actor | None = None
 
     def __setattr__(self, name: str, value: object) -> None:
         object.__setattr__(self, name, value)
@@ -160,7 +163,8 @@ def render_actor(actor: Actor, mesh_key: str, mesh: MeshData, material: Material
     that takes a tessellation and is given none is drawn at the level of detail its size
     on screen needs (the renderer's choice); `mesh` is then its default level."""
     return RenderActor(actor.name, mesh, mesh_key, material, actor.position, actor.rotation,
-                       actor.scale, actor.visible, lod_kind(actor.mesh, actor.tessellation))
+                       actor.scale, actor.visible, lod_kind(actor.mesh, actor.tessellation),
+                       actor)
 
 
 def lod_kind(mesh: str, tessellation: int | None) -> str | None:

@@ -1,0 +1,9 @@
+"""The Session package: the live state of a scene an editor or the command line edits
+(session.py, over live.py), its undo history (history.py, records.py) and shader hot reload
+(reload.py); see the README, "The Session"."""
+
+from wgshlb.session.live import ActorRef, NoSuchIndex, SessionError
+from wgshlb.session.reload import ReloadResult
+from wgshlb.session.session import Session
+
+__all__ = ["ActorRef", "NoSuchIndex", "ReloadResult", "Session", "SessionError"]
