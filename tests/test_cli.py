@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from conftest import SHIPPED_SHADERS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -92,3 +95,87 @@ def test_glsl_prints_the_assembled_shader() -> None:
                                      "in vec3 gPosition", "vec4 MainShader()", "void main()")]
     assert order == sorted(order)
     assert "vec4 color = lights.ambient" in text  # Annex B's local named color is kept
+
+
+def _declared_textures(glsl: str) -> dict[str, tuple[int | None, int, int | None]]:
+    """Texture name -> (group, binding, sampler binding) as the GLSL declares it."""
+    found: dict[str, tuple[int | None, int, int | None]] = {}
+    for group, binding, name in re.findall(
+            r"layout\(set = (\d+), binding = (\d+)\) uniform texture2D wgshlb_texture_(\w+);",
+            glsl):
+        sampler = re.search(rf"layout\(set = {group}, binding = (\d+)\) uniform sampler "
+                            rf"wgshlb_sampler_{name};", glsl)
+        assert sampler is not None, name
+        found[name] = (int(group), int(binding), int(sampler[1]))
+    for binding, name in re.findall(r"layout\(binding = (\d+)\) uniform sampler2D "
+                                    r"wgshlb_texture_(\w+);", glsl):
+        found[name] = (None, int(binding), None)
+    return found
+
+
+@pytest.mark.parametrize("target", ["vulkan", "gl"])
+def test_layout_reports_textures_where_the_targets_glsl_binds_them(target: str) -> None:
+    """The "textures" of `layout --json`, and the table's rows, against the declarations of
+    the GLSL `glsl` prints for the same target."""
+    shader = "tests/corpus/textures.shlb"
+    glsl = wgshlb("glsl", shader, "--target", target)
+    assert glsl.returncode == 0, glsl.stderr
+    declared = _declared_textures(glsl.stdout)
+    assert set(declared) == {"albedoMap", "mask"}
+    shown = wgshlb("layout", shader, "--json", "--target", target)
+    assert shown.returncode == 0, shown.stderr
+    (textures,) = [s["textures"] for s in json.loads(shown.stdout)["shaders"]]
+    assert {t["name"]: (t["group"], t["binding"], t["sampler_binding"]) for t in textures} \
+        == declared
+    table = wgshlb("layout", shader, "--target", target)
+    assert table.returncode == 0, table.stderr
+    lines = table.stdout.splitlines()
+    assert f"textures (bound beside the block, target {target}):" in lines
+    for name, slots in declared.items():
+        (row,) = [line.split() for line in lines if line.split()[:2] == [name, "sampler2D"]]
+        assert row[2:5] == ["-" if slot is None else str(slot) for slot in slots]
+
+
+def test_check_compiles_with_the_targets_own_compiler(tmp_path: Path) -> None:
+    """Without glslangValidator on PATH: the gl target, compiled by glslang, cannot be
+    checked (a clear message, exit 1); vulkan and trace, compiled by naga, still are."""
+    env = {**os.environ, "PATH": str(tmp_path)}  # nothing to run in it
+    for target, code in (("gl", 1), ("vulkan", 0), ("trace", 0)):
+        result = subprocess.run([sys.executable, "-m", "wgshlb.cli", "check", "--target",
+                                 target], cwd=ROOT, capture_output=True, text=True,
+                                timeout=120, env=env)
+        assert result.returncode == code, (target, result.stdout, result.stderr)
+        assert "Traceback" not in result.stderr and "internal error" not in result.stderr
+        assert ("glslangValidator not found" in result.stderr) == (target == "gl"), target
+        assert (f"{SHIPPED_SHADERS} shader(s): 0 error(s)" in result.stdout) == (code == 0)
+
+
+def test_the_worker_starts_early_only_for_a_shader_not_proven(tmp_path: Path) -> None:
+    """`render` starts the compile worker before the device only when the renderer will
+    send a shader to it: asked of render/programs.py, against a proven store filled here
+    with the GLSL that assemble_fragment makes (a shader its target refuses is no reason:
+    it is reported, never compiled)."""
+    from functools import partial
+
+    from wgshlb.glsl.assemble import assemble_fragment
+    from wgshlb.glsl.proven import ProvenShaders
+    from wgshlb.language.library import load_library
+    from wgshlb.render.programs import needs_worker
+
+    (tmp_path / "big.shlb").write_text(  # 128 KiB: over any target's block limit
+        "Shader Big { Property {\n  vec4 a[4096]\n  vec4 b[4096]\n}\n"
+        "  Method { color MainShader() { return material.a[0]; } } }\n")
+    refused = list(load_library([tmp_path / "big.shlb"]).shaders.values())
+    shaders = list(load_library([ROOT / "assets/shaders"]).shaders.values())
+    assert len(shaders) == SHIPPED_SHADERS and len(refused) == 1
+    for batched in (True, False):
+        assemble = partial(assemble_fragment, batched=batched)
+        proven = ProvenShaders(tmp_path / f"proven-{batched}")
+        assert needs_worker(shaders, assemble, None)
+        assert needs_worker(shaders, assemble, proven)
+        for shader in shaders[:-1]:
+            proven.add(assemble(shader).glsl)
+        assert needs_worker(shaders, assemble, proven)  # the last is not proven yet
+        proven.add(assemble(shaders[-1]).glsl)
+        assert not needs_worker(shaders + refused, assemble, proven)
+        assert not needs_worker(refused, assemble, None)

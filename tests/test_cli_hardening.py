@@ -359,7 +359,7 @@ def test_ctrl_c_during_start_up_and_rendering(delay: float, tmp_path: Path) -> N
 
 
 def test_an_import_error_caused_by_ctrl_c_counts_as_ctrl_c() -> None:
-    from wgshlb.__main__ import interrupted
+    from wgshlb.interrupts import interrupted
 
     try:
         try:
@@ -369,3 +369,22 @@ def test_an_import_error_caused_by_ctrl_c_counts_as_ctrl_c() -> None:
     except ImportError as error:
         assert interrupted(error)
     assert not interrupted(ImportError("no module named x"))
+
+
+def test_the_entry_point_imports_nothing_heavy_before_its_try() -> None:
+    """A Ctrl-C is caught only inside main's try: before it, __main__ imports sys alone, and
+    the interrupt handling it installs there (interrupts.py) imports nothing of wgshlb's."""
+    import ast
+
+    package = ROOT / "wgshlb"
+    entry = ast.parse((package / "__main__.py").read_text())
+    top_level = {alias.name for node in entry.body if isinstance(node, ast.Import)
+                 for alias in node.names}
+    top_level |= {node.module for node in entry.body if isinstance(node, ast.ImportFrom)}
+    assert top_level == {"__future__", "sys"}, top_level
+    handling = ast.parse((package / "interrupts.py").read_text())
+    imported = [alias.name for node in ast.walk(handling) if isinstance(node, ast.Import)
+                for alias in node.names]
+    imported += [node.module or "" for node in ast.walk(handling)
+                 if isinstance(node, ast.ImportFrom)]
+    assert imported and not [name for name in imported if name.startswith("wgshlb")], imported
