@@ -25,7 +25,8 @@ import numpy as np
 import wgpu
 
 from wgshlb.editor import navigation
-from wgshlb.editor.app import VIEWPORT_FORMAT, WATCH_SECONDS, Editor
+from wgshlb.editor.app import WATCH_SECONDS, Editor
+from wgshlb.editor.viewport import VIEWPORT_FORMAT
 from wgshlb.editor.window import WINDOW_SIZE, run_editor
 from wgshlb.language.cache import default_cache
 from wgshlb.render.frame_data import projection_matrix, view_matrix
@@ -122,7 +123,7 @@ def window_driver(folder: Path, settle: float, idle: float) -> None:
         found.update(cpu=time.process_time() - start["cpu"],
                      wall=time.perf_counter() - start["wall"],
                      frames=editor.frames - start["frames"])
-        viewport = editor._viewport
+        viewport = editor.viewport.target
         assert viewport is not None  # drawn while settling
         device = editor.renderer.device
         actor = session.actors[0]  # the Phong sphere
@@ -219,7 +220,7 @@ def offscreen_editor(scene: Path) -> Editor:
     from rendercanvas.offscreen import RenderCanvas
 
     editor = Editor(Session.open(scene), RenderCanvas(size=WINDOW_SIZE))
-    editor.select("actor", 0)
+    editor.state.select("actor", 0)
     editor.screenshot()
     return editor
 
@@ -235,7 +236,7 @@ def frame_times(editor: Editor, frames: int) -> tuple[float, float, float]:
     the renderer alone drawing the same orbit at the viewport's size), interleaved
     round by round so that drift on a busy machine hits all three alike."""
     session, renderer, canvas = editor.session, editor.renderer, editor.canvas
-    viewport = editor._viewport
+    viewport = editor.viewport.target
     assert viewport is not None  # drawn by offscreen_editor
     width, height = viewport.width, viewport.height
     texture = renderer.device.create_texture(
@@ -289,7 +290,7 @@ def frame_table(counts: list[int], kinds: list[str], frames: int) -> None:
                 editor = offscreen_editor(scene)
                 try:
                     orbit, unchanged, alone = frame_times(editor, frames)
-                    viewport = editor._viewport
+                    viewport = editor.viewport.target
                     assert viewport is not None
                     size = f"{viewport.width}x{viewport.height}"
                 finally:
@@ -320,7 +321,7 @@ def save_latencies(editor: Editor, shader_file: Path, material: str, saves: int,
     benchmark marks nothing changed: the editor must notice the save itself."""
     session, canvas = editor.session, editor.canvas
     device = editor.renderer.device
-    viewport = editor._viewport
+    viewport = editor.viewport.target
     assert viewport is not None  # drawn by offscreen_editor
     actor = next(a for a in session.actors if a.material is session.materials[material])
     point = screen_point(session.scene.camera, actor.position, viewport.width,

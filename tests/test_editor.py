@@ -109,7 +109,7 @@ class Driver:
             self.editor.canvas.draw()
 
     def center(self, key: str, fraction: float = 0.5) -> tuple[float, float]:
-        x0, y0, x1, y1 = self.editor.rects[key]
+        x0, y0, x1, y1 = self.editor.state.rects[key]
         return x0 + (x1 - x0) * fraction, (y0 + y1) / 2
 
     def move(self, x: float, y: float) -> None:
@@ -163,7 +163,7 @@ class Driver:
 
     def viewport(self) -> np.ndarray:
         """The viewport's pixels, as imgui shows them."""
-        target = self.editor._viewport
+        target = self.editor.viewport.target
         return read_image(self.editor.renderer.device, target.image)
 
     def color_of(self, actor: str) -> np.ndarray:
@@ -186,7 +186,7 @@ def ui(tmp_path: Path) -> Iterator[Driver]:
 
     session = Session.open(write_scene(tmp_path))
     editor = Editor(session, RenderCanvas(size=WINDOW))
-    editor.select("actor", 0)
+    editor.state.select("actor", 0)
     driver = Driver(editor)
     driver.frame(3)  # a new imgui window is hidden on its first frame
     editor.renderer.wait_for_shaders(60)
@@ -235,13 +235,13 @@ def test_each_property_type_gets_its_widget() -> None:
 
 def test_click_selects_the_actor_under_the_mouse(ui: Driver) -> None:
     editor = ui.editor
-    x0, y0, x1, y1 = editor.rects["viewport"]
+    x0, y0, x1, y1 = editor.state.rects["viewport"]
     image = ui.viewport()
     green = np.argwhere(image[..., 1] > 0.5)  # the right box's pixels
     row, column = green[len(green) // 2]
     ui.click(x0 + column + 0.5, y0 + row + 0.5)
-    assert editor.selection.kind == "actor" and editor.selection.index == 1
-    assert editor.material_name() == "green"
+    assert editor.state.selection.kind == "actor" and editor.state.selection.index == 1
+    assert editor.state.material_name() == "green"
 
 
 def test_inspector_edits_reach_the_material_and_the_pixels(ui: Driver) -> None:
@@ -331,18 +331,18 @@ def test_hot_reload_redraws_and_a_broken_edit_keeps_the_last_good_version(
     assert np.allclose(ui.color_of("left box"), [0.1, 0.1, 0.4], atol=2 / 255)
     # Broken (a .shlb error): the error at its line, the last good version still drawn.
     reload_and_draw(FLAT.replace("float gain {1} (0, 1)", "float gain {2} (0, 1)"))
-    lines = [d.format().splitlines()[0] for d in editor.diagnostics()]
+    lines = [d.format().splitlines()[0] for d in editor.state.diagnostics()]
     assert lines == [f"{shlb}:6:20: error: default of 'gain' (2) is outside its range 0..1"]
     assert np.allclose(ui.color_of("left box"), [0.1, 0.1, 0.4], atol=2 / 255)
     assert float(red["gain"]) == 0.5
     # Broken for the compiler (naga): the last good version still drawn, the error shown.
     reload_and_draw(FLAT.replace("vec3 c = material.Base.rgb * material.gain;",
                                  "vec3 c = material.Base.rgb * undefinedThing;"))
-    assert any("undefinedThing" in d.message for d in editor.diagnostics())
+    assert any("undefinedThing" in d.message for d in editor.state.diagnostics())
     assert np.allclose(ui.color_of("left box"), [0.1, 0.1, 0.4], atol=2 / 255)
     # Fixed: the values are intact.
     reload_and_draw(FLAT)
-    assert not list(editor.diagnostics())
+    assert not list(editor.state.diagnostics())
     assert float(red["gain"]) == 0.5
     assert np.allclose(ui.color_of("left box"), [0.4, 0.1, 0.1], atol=2 / 255)
 

@@ -1,19 +1,17 @@
-"""The Inspector panel: the selected actor (name, transform, mesh, its material slot, which
-takes a material dragged from Assets), the material shown (a Shader combo, then one
-widget per property in declaration order, as editor/widgets.py chooses, each with a reset
-to its default), or the selected light or the camera with Ds's fields.
-
-Every write goes through the Session; a drag is one undo step (Editor.apply, grouped).
+"""The Inspector panel, built every frame from an EditorState: the selected actor, its
+material (one widget per property, as editor/widgets.py chooses), or the selected light
+or the camera. Every write goes through the Session; a drag is one undo step
+(EditorState.apply, grouped). See README, "The editor".
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from imgui_bundle import imgui
 
-from wgshlb.editor.panels import begin, material_target
+from wgshlb.editor.layout import Layout, begin, mark
+from wgshlb.editor.panels import material_target
+from wgshlb.editor.state import EditorState
 from wgshlb.editor.widgets import DRAG_SPEED, Widget, widget_for
 from wgshlb.language.model import Property, TextureProperty
 from wgshlb.material import Material
@@ -27,24 +25,21 @@ from wgshlb.scene.meshes import (
 from wgshlb.scene.model import FALLOFFS, LIGHT_TYPES, PROJECTIONS
 from wgshlb.texture.texture import FILTERS, WRAPS, Texture
 
-if TYPE_CHECKING:
-    from wgshlb.editor.app import Editor, Layout
 
-
-def inspector(editor: Editor, layout: Layout) -> None:
+def inspector(state: EditorState, layout: Layout) -> None:
     begin("Inspector", layout)
-    kind = editor.selection.kind
-    if kind == "light" and editor.selection.index < len(editor.session.scene.lights):
-        light_inspector(editor, editor.selection.index)
+    kind = state.selection.kind
+    if kind == "light" and state.selection.index < len(state.session.scene.lights):
+        light_inspector(state, state.selection.index)
     elif kind == "camera":
-        camera_inspector(editor)
+        camera_inspector(state)
     else:
-        actor = editor.selected_actor()
+        actor = state.selected_actor()
         if actor is not None:
-            actor_inspector(editor, editor.selection.index)
-    name = editor.material_name()
+            actor_inspector(state, state.selection.index)
+    name = state.material_name()
     if name is not None and kind == "actor":
-        material_inspector(editor, name)
+        material_inspector(state, name)
     imgui.end()
 
 
@@ -52,48 +47,48 @@ def _vector(label: str, value: tuple, speed: float = 0.01) -> tuple[bool, list[f
     return imgui.drag_float3(label, list(value), speed)
 
 
-def actor_inspector(editor: Editor, index: int) -> None:
-    session = editor.session
+def actor_inspector(state: EditorState, index: int) -> None:
+    session = state.session
     actor = session.actors[index]
     imgui.separator_text("Actor")
     entered, name = imgui.input_text("name", actor.name,
                                      imgui.InputTextFlags_.enter_returns_true)
     if entered and name != actor.name:
-        editor.apply("rename actor", lambda: session.rename_actor(index, name))
+        state.apply("rename actor", lambda: session.rename_actor(index, name))
     for field, speed in (("position", 0.01), ("rotation", 0.5), ("scale", 0.01)):
         changed, value = _vector(field, getattr(actor, field), speed)
         if changed:
-            editor.apply(f"move {actor.name}", lambda f=field, v=value: session.move_actor(
+            state.apply(f"move {actor.name}", lambda f=field, v=value: session.move_actor(
                 index, **{f: v}), grouped=True)
     model = session.scene.actors[index]
     meshes = list(BUILTIN_MESHES) + ([] if model.mesh in BUILTIN_MESHES else [model.mesh])
     changed, chosen = imgui.combo("mesh", meshes.index(model.mesh), meshes)
     if changed:
-        editor.apply("set mesh", lambda: session.set_mesh(index, meshes[chosen]))
+        state.apply("set mesh", lambda: session.set_mesh(index, meshes[chosen]))
     if model.mesh in DEFAULT_TESSELLATION:
         # auto: the level of detail its size on screen needs, chosen every frame.
         changed, auto = imgui.checkbox("auto level of detail", model.tessellation is None)
         if changed:
             level = None if auto else DEFAULT_TESSELLATION[model.mesh]
-            editor.apply("set tessellation", lambda: session.set_mesh(index, model.mesh, level))
+            state.apply("set tessellation", lambda: session.set_mesh(index, model.mesh, level))
         elif model.tessellation is not None:
             low, high = ((0, SPHERE_MAX_LEVEL) if model.mesh == "sphere"
                          else (MIN_SEGMENTS, MAX_SEGMENTS))
             changed, level = imgui.slider_int("tessellation", model.tessellation, low, high)
             if changed:
-                editor.apply("set tessellation", lambda: session.set_mesh(
+                state.apply("set tessellation", lambda: session.set_mesh(
                     index, model.mesh, level), grouped=True)
     names = list(session.materials)
-    current = next(i for i, m in enumerate(session.materials.values()) if m is actor.material)
+    current = names.index(session.material_name(index))
     changed, chosen = imgui.combo("material", current, names)
-    editor.mark("material slot")
+    mark(state.rects, "material slot")
     if changed:
-        editor.apply("assign material", lambda: session.assign(index, names[chosen]))
-    material_target(editor, index)
+        state.apply("assign material", lambda: session.assign(index, names[chosen]))
+    material_target(state, index)
 
 
-def material_inspector(editor: Editor, name: str) -> None:
-    session = editor.session
+def material_inspector(state: EditorState, name: str) -> None:
+    session = state.session
     material = session.materials[name]
     imgui.separator_text(f"Material {name}")
     shown = material.shader.name
@@ -101,61 +96,61 @@ def material_inspector(editor: Editor, name: str) -> None:
         shown += " (removed from its file)"
     opened = imgui.begin_combo("shader", shown)
     if not opened:  # once open, the last item is inside its popup
-        editor.mark("shader combo")
+        mark(state.rects, "shader combo")
     else:
         for shader in sorted(session.library.shaders):
             if imgui.selectable(shader, shader == material.shader.name)[0]:
-                editor.apply("switch shader", lambda s=shader: session.set_shader(name, s))
-            editor.mark(f"shader item:{shader}")
+                state.apply("switch shader", lambda s=shader: session.set_shader(name, s))
+            mark(state.rects, f"shader item:{shader}")
         imgui.end_combo()
     for prop in material.shader.declarations():
         imgui.push_id(prop.name)
-        property_row(editor, name, material, prop)
+        property_row(state, name, material, prop)
         imgui.pop_id()
 
 
-def _reset(editor: Editor, name: str, material: Material, prop: Property | TextureProperty,
+def _reset(state: EditorState, name: str, material: Material, prop: Property | TextureProperty,
            ) -> None:
     imgui.same_line()
     clicked = imgui.small_button("reset")
-    editor.mark(f"reset:{prop.name}")
+    mark(state.rects, f"reset:{prop.name}")
     if clicked:
-        default = editor.default_value(material, prop.name)
-        editor.apply(f"reset {prop.name}",
-                     lambda: editor.session.set_value(name, prop.name, default))
+        default = Material(material.shader, material.root)[prop.name]  # a new one's value
+        state.apply(f"reset {prop.name}",
+                    lambda: state.session.set_value(name, prop.name, default))
 
 
-def property_row(editor: Editor, name: str, material: Material,
+def property_row(state: EditorState, name: str, material: Material,
                  prop: Property | TextureProperty) -> None:
     widget = widget_for(prop, material)
     if isinstance(prop, TextureProperty):
-        texture_row(editor, name, material, prop)
+        texture_row(state, name, material, prop)
         return
     value = material[prop.name]
     assert isinstance(value, np.ndarray)
     if widget.elements:
         imgui.text(prop.name)
-        _reset(editor, name, material, prop)
+        _reset(state, name, material, prop)
         for element in range(widget.elements):
             imgui.push_id(element)
             changed, new = draw_value(f"{prop.name}[{element}]", widget, value[element])
-            editor.mark(f"property:{prop.name}[{element}]")
+            mark(state.rects, f"property:{prop.name}[{element}]")
             imgui.pop_id()
             if changed:
                 updated = value.copy()
                 updated[element] = new
-                write(editor, name, prop.name, updated)
+                write(state, name, prop.name, updated)
         return
     changed, new = draw_value(prop.name, widget, value)
-    editor.mark(f"property:{prop.name}")
-    _reset(editor, name, material, prop)
+    mark(state.rects, f"property:{prop.name}")
+    _reset(state, name, material, prop)
     if changed:
-        write(editor, name, prop.name, new)
+        write(state, name, prop.name, new)
 
 
-def write(editor: Editor, material: str, prop: str, value: object) -> None:
-    editor.apply(f"set {material}.{prop}",
-                 lambda: editor.session.set_value(material, prop, value), grouped=True)
+def write(state: EditorState, material: str, prop: str, value: object) -> None:
+    state.apply(f"set {material}.{prop}",
+                lambda: state.session.set_value(material, prop, value), grouped=True)
 
 
 def draw_value(label: str, widget: Widget, value: np.ndarray) -> tuple[bool, object]:
@@ -203,17 +198,17 @@ def _drag_row(label: str, widget: Widget, numbers: list, low: float, high: float
                                          DRAG_SPEED[widget.scalar], int(low), int(high))
 
 
-def texture_row(editor: Editor, name: str, material: Material, prop: TextureProperty) -> None:
+def texture_row(state: EditorState, name: str, material: Material, prop: TextureProperty) -> None:
     texture = material[prop.name]
     assert isinstance(texture, Texture)
     shown = texture.file or texture.image.source
     imgui.text(f"{prop.name}: {shown} ({texture.image.width}x{texture.image.height})")
-    _reset(editor, name, material, prop)
+    _reset(state, name, material, prop)
     entered, path = imgui.input_text("file", texture.file or "",
                                      imgui.InputTextFlags_.enter_returns_true)
     if entered and path:
-        editor.apply(f"set {name}.{prop.name}",
-                     lambda: editor.session.set_value(name, prop.name, path))
+        state.apply(f"set {name}.{prop.name}",
+                    lambda: state.session.set_value(name, prop.name, path))
     settings: dict[str, object] = {}
     changed, chosen = imgui.combo("filter", FILTERS.index(texture.sampling.filter), FILTERS)
     if changed:
@@ -229,8 +224,8 @@ def texture_row(editor: Editor, name: str, material: Material, prop: TextureProp
     if changed:
         settings["mipmaps"] = on
     if settings:
-        editor.apply(f"set {name}.{prop.name}",
-                     lambda: editor.session.set_value(name, prop.name, settings))
+        state.apply(f"set {name}.{prop.name}",
+                    lambda: state.session.set_value(name, prop.name, settings))
 
 
 def _choice(label: str, current: str, choices: tuple[str, ...]) -> tuple[bool, str]:
@@ -238,8 +233,8 @@ def _choice(label: str, current: str, choices: tuple[str, ...]) -> tuple[bool, s
     return changed, choices[index]
 
 
-def light_inspector(editor: Editor, index: int) -> None:
-    light = editor.session.scene.lights[index]
+def light_inspector(state: EditorState, index: int) -> None:
+    light = state.session.scene.lights[index]
     imgui.separator_text(f"Light {index}")
     edits: dict[str, object] = {}
     for field, choices in (("type", LIGHT_TYPES), ("falloff", FALLOFFS)):
@@ -263,12 +258,12 @@ def light_inspector(editor: Editor, index: int) -> None:
     if changed:
         edits["on"] = on
     if edits:
-        editor.apply(f"light {index}", lambda: editor.session.set_light(index, **edits),
-                     grouped=True)
+        state.apply(f"light {index}", lambda: state.session.set_light(index, **edits),
+                    grouped=True)
 
 
-def camera_inspector(editor: Editor) -> None:
-    camera = editor.session.scene.camera
+def camera_inspector(state: EditorState) -> None:
+    camera = state.session.scene.camera
     imgui.separator_text("Camera")
     edits: dict[str, object] = {}
     changed, value = _choice("projection", camera.projection, PROJECTIONS)
@@ -291,4 +286,4 @@ def camera_inspector(editor: Editor) -> None:
         if changed:
             edits[field] = number
     if edits:
-        editor.apply("camera", lambda: editor.session.set_camera(**edits), grouped=True)
+        state.apply("camera", lambda: state.session.set_camera(**edits), grouped=True)

@@ -1,151 +1,112 @@
 """The editor's panels but the inspector: the menu bar, Hierarchy (actors, lights,
-camera), Assets (materials and shaders with their status), Errors, and the dialogs (open,
-save as, rename, quit with unsaved changes). Each is built every frame from the Session."""
+camera), Assets (materials and shaders with their status), Errors, and the dialogs. Each
+is built every frame from an EditorState (editor/state.py). See README, "The editor"."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from imgui_bundle import imgui
 
-from wgshlb import files
-from wgshlb.diagnostics import DiagnosticError
+from wgshlb.editor.layout import Layout, begin, mark
+from wgshlb.editor.state import (
+    AddObj,
+    EditorState,
+    OpenScene,
+    RenameActor,
+    RenameMaterial,
+    SaveAs,
+    TextDialog,
+    UnsavedChanges,
+)
 from wgshlb.scene.meshes import BUILTIN_MESHES
-from wgshlb.session import Session
 
-if TYPE_CHECKING:
-    from wgshlb.editor.app import Editor, Layout
-
-# The panels stay where the layout puts them (Godot's docks, without dragging them).
-FIXED = (imgui.WindowFlags_.no_move | imgui.WindowFlags_.no_resize
-         | imgui.WindowFlags_.no_collapse)
 MATERIAL_PAYLOAD = "wgshlb-material"  # drag and drop of a material, by its index
-LIGHT_TYPES = ("directional", "point", "spot")
 
 
-def place(x: float, y: float, w: float, h: float) -> None:
-    imgui.set_next_window_pos((x, y))
-    imgui.set_next_window_size((w, h))
+# --- the menu bar and the dialogs ---
 
 
-def begin(name: str, layout: Layout) -> None:
-    place(*layout.rect(name))
-    imgui.begin(name, None, FIXED)
-
-
-# --- the menu bar and file commands ---
-
-
-def menu_bar(editor: Editor) -> None:
+def menu_bar(state: EditorState) -> None:
     if not imgui.begin_main_menu_bar():
         return
     if imgui.begin_menu("File"):
         if imgui.menu_item("Open...", "", False)[0]:
-            editor.dialog = ("open", str(editor.session.path))
+            state.dialog = OpenScene(str(state.session.path))
         if imgui.menu_item("Save", "Ctrl+S", False)[0]:
-            save(editor)
+            state.save()
         if imgui.menu_item("Save As...", "", False)[0]:
-            editor.dialog = ("save as", str(editor.session.path))
+            state.dialog = SaveAs(str(state.session.path))
         imgui.separator()
         if imgui.menu_item("Quit", "", False)[0]:
-            request_quit(editor)
+            state.request_quit()
         imgui.end_menu()
     if imgui.begin_menu("Edit"):
-        undo, redo = editor.session.undo_labels, editor.session.redo_labels
+        undo, redo = state.session.undo_labels, state.session.redo_labels
         if imgui.menu_item(f"Undo {undo[-1] if undo else ''}", "Ctrl+Z", False,
                            bool(undo))[0]:
-            editor.undo()
+            state.undo()
         if imgui.menu_item(f"Redo {redo[-1] if redo else ''}", "Ctrl+Shift+Z", False,
                            bool(redo))[0]:
-            editor.redo()
+            state.redo()
         imgui.end_menu()
     imgui.end_main_menu_bar()
 
 
-def save(editor: Editor, path: str | None = None) -> bool:
-    try:
-        editor.session.save(path)
-    except files.FileError as error:
-        editor.messages.append(f"save: {error}")
-        return False
-    return True
-
-
-def open_scene(editor: Editor, path: str) -> None:
-    """Replace the session with the scene at `path`; a scene with errors is refused, its
-    errors shown, and the current one kept."""
-    try:
-        session = Session.open(Path(path), root=editor.session.root)
-    except DiagnosticError as error:
-        editor.messages += [d.format().splitlines()[0] for d in error.diagnostics]
-        return
-    editor.replace_session(session)
-
-
-def request_quit(editor: Editor) -> None:
-    """Quit now, or ask first when there are unsaved changes."""
-    if editor.session.has_unsaved_changes:
-        editor.dialog = ("unsaved", "")
-    else:
-        editor.quit_requested = True
-
-
-def dialogs(editor: Editor) -> None:
+def dialogs(state: EditorState) -> None:
     """The one dialog open, if any: a path to open or save to, a new name, or the
     question before quitting with unsaved changes."""
-    if editor.dialog is None:
+    dialog = state.dialog
+    if dialog is None:
         return
-    kind, text = editor.dialog
-    title = f"{kind.capitalize()}###dialog"
+    title = f"{dialog.title}###dialog"
     imgui.open_popup(title)
     center = imgui.get_main_viewport().get_center()
     imgui.set_next_window_pos(center, imgui.Cond_.always, (0.5, 0.5))
     if not imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
         return
-    if kind == "unsaved":
-        imgui.text(f"{editor.session.path} has unsaved changes.")
-        if imgui.button("Save and quit") and save(editor):
-            editor.quit_requested = True
+    if isinstance(dialog, UnsavedChanges):
+        imgui.text(f"{state.session.path} has unsaved changes.")
+        if imgui.button("Save and quit") and state.save():
+            state.quit_requested = True
         imgui.same_line()
         if imgui.button("Quit without saving"):
-            editor.quit_requested = True
+            state.quit_requested = True
         imgui.same_line()
         if imgui.button("Cancel"):
-            editor.dialog = None
+            state.dialog = None
     else:
         imgui.set_next_item_width(420)
         if imgui.is_window_appearing():
             imgui.set_keyboard_focus_here()
-        entered, text = imgui.input_text("##text", text,
-                                         imgui.InputTextFlags_.enter_returns_true)
-        editor.dialog = (kind, text)
+        entered, dialog.text = imgui.input_text("##text", dialog.text,
+                                                imgui.InputTextFlags_.enter_returns_true)
         if imgui.button("OK") or entered:
-            editor.dialog = None
-            finish_dialog(editor, kind, text)
+            state.dialog = None
+            finish_dialog(state, dialog)
         imgui.same_line()
         if imgui.button("Cancel"):
-            editor.dialog = None
-    if editor.dialog is None or editor.quit_requested:
+            state.dialog = None
+    if state.dialog is None or state.quit_requested:
         imgui.close_current_popup()
     imgui.end_popup()
 
 
-def finish_dialog(editor: Editor, kind: str, text: str) -> None:
-    session = editor.session
-    if kind == "open":
-        open_scene(editor, text)
-    elif kind == "save as":
-        save(editor, text)
-    elif kind.startswith("rename material "):
-        old = kind.removeprefix("rename material ")
-        editor.apply(f"rename {old}", lambda: session.rename_material(old, text))
-    elif kind.startswith("rename actor "):
-        index = int(kind.removeprefix("rename actor "))
-        editor.apply("rename actor", lambda: session.rename_actor(index, text))
-    elif kind == "add obj":
-        add_actor(editor, text)
+def finish_dialog(state: EditorState, dialog: TextDialog) -> None:
+    """Do what the dialog asked for, with the text entered."""
+    session, text = state.session, dialog.text
+    match dialog:
+        case OpenScene():
+            state.open_scene(text)
+        case SaveAs():
+            state.save(text)
+        case RenameMaterial(old=old):
+            state.apply(f"rename {old}", lambda: session.rename_material(old, text))
+        case RenameActor(index=index):
+            state.apply("rename actor", lambda: session.rename_actor(index, text))
+        case AddObj():
+            add_actor(state, text)
 
 
 # --- hierarchy ---
@@ -161,28 +122,27 @@ def unique(name: str, taken: set[str]) -> str:
     return f"{name} {number}"
 
 
-def add_actor(editor: Editor, mesh: str) -> None:
-    session = editor.session
+def add_actor(state: EditorState, mesh: str) -> None:
+    session = state.session
     if not session.materials:
-        editor.messages.append("add actor: the scene has no material to give it")
+        state.messages.append("add actor: the scene has no material to give it")
         return
     material = next(iter(session.materials))
-    selected = editor.selected_actor()
-    if selected is not None:
-        material = next(n for n, m in session.materials.items() if m is selected.material)
+    if state.selected_actor() is not None:
+        material = session.material_name(state.selection.index)
     name = unique(Path(mesh).stem, {a.name for a in session.actors})
-    if editor.apply(f"add {name}", lambda: session.add_actor(name, mesh, material)):
-        editor.select("actor", len(session.actors) - 1)
+    if state.apply(f"add {name}", lambda: session.add_actor(name, mesh, material)):
+        state.select("actor", len(session.actors) - 1)
 
 
-def material_target(editor: Editor, actor: int) -> None:
+def material_target(state: EditorState, actor: int) -> None:
     """Make the last item accept a material dragged from the Assets panel."""
     if imgui.begin_drag_drop_target():
         payload = imgui.accept_drag_drop_payload_py_id(MATERIAL_PAYLOAD)
         if payload is not None:
-            names = list(editor.session.materials)
+            names = list(state.session.materials)
             name = names[payload.data_id]
-            editor.apply(f"assign {name}", lambda: editor.session.assign(actor, name))
+            state.apply(f"assign {name}", lambda: state.session.assign(actor, name))
         imgui.end_drag_drop_target()
 
 
@@ -196,8 +156,8 @@ def visible_rows(count: int) -> Iterator[int]:
         yield from range(clipper.display_start, clipper.display_end)
 
 
-def hierarchy(editor: Editor, layout: Layout) -> None:
-    session = editor.session
+def hierarchy(state: EditorState, layout: Layout) -> None:
+    session = state.session
     begin("Hierarchy", layout)
     imgui.separator_text("Actors")
     actors = list(session.actors)
@@ -205,20 +165,20 @@ def hierarchy(editor: Editor, layout: Layout) -> None:
         actor = actors[index]
         imgui.push_id(f"actor{index}")
         changed, visible = imgui.checkbox("##visible", actor.visible)
-        editor.mark(f"visible:{actor.name}")
+        mark(state.rects, f"visible:{actor.name}")
         if changed:
-            editor.apply("show/hide", lambda i=index, v=visible: session.set_visible(i, v))
+            state.apply("show/hide", lambda i=index, v=visible: session.set_visible(i, v))
         imgui.same_line()
-        selected = editor.selection.kind == "actor" and editor.selection.index == index
+        selected = state.selection.kind == "actor" and state.selection.index == index
         if imgui.selectable(actor.name, selected)[0]:
-            editor.select("actor", index)
-        editor.mark(f"actor:{actor.name}")
-        material_target(editor, index)
+            state.select("actor", index)
+        mark(state.rects, f"actor:{actor.name}")
+        material_target(state, index)
         if imgui.begin_popup_context_item():
             if imgui.menu_item("Rename...", "", False)[0]:
-                editor.dialog = (f"rename actor {index}", actor.name)
+                state.dialog = RenameActor(index, actor.name)
             if imgui.menu_item("Delete", "", False)[0]:
-                editor.apply(f"delete {actor.name}", lambda i=index: session.remove_actor(i))
+                state.apply(f"delete {actor.name}", lambda i=index: session.remove_actor(i))
             imgui.end_popup()
         imgui.pop_id()
     if imgui.button("Add actor"):
@@ -226,53 +186,53 @@ def hierarchy(editor: Editor, layout: Layout) -> None:
     if imgui.begin_popup("add actor"):
         for mesh in BUILTIN_MESHES:
             if imgui.menu_item(mesh, "", False)[0]:
-                add_actor(editor, mesh)
+                add_actor(state, mesh)
         if imgui.menu_item("OBJ file...", "", False)[0]:
-            editor.dialog = ("add obj", "")
+            state.dialog = AddObj("")
         imgui.end_popup()
     imgui.same_line()
-    if imgui.button("Delete actor") and editor.selected_actor() is not None:
-        index = editor.selection.index
-        editor.apply("delete actor", lambda: session.remove_actor(index))
+    if imgui.button("Delete actor") and state.selected_actor() is not None:
+        index = state.selection.index
+        state.apply("delete actor", lambda: session.remove_actor(index))
     imgui.separator_text("Lights")
     for index, light in enumerate(list(session.scene.lights)):
         imgui.push_id(f"light{index}")
         changed, on = imgui.checkbox("##on", light.on)
-        editor.mark(f"light on:{index}")
+        mark(state.rects, f"light on:{index}")
         if changed:
-            editor.apply("light on/off", lambda i=index, v=on: session.set_light(i, on=v))
+            state.apply("light on/off", lambda i=index, v=on: session.set_light(i, on=v))
         imgui.same_line()
-        selected = editor.selection.kind == "light" and editor.selection.index == index
+        selected = state.selection.kind == "light" and state.selection.index == index
         if imgui.selectable(f"Light {index} ({light.type})", selected)[0]:
-            editor.select("light", index)
+            state.select("light", index)
         imgui.pop_id()
-    if imgui.button("Add light") and editor.apply("add light",
-                                                  lambda: session.add_light("point")):
-        editor.select("light", len(session.scene.lights) - 1)
+    if imgui.button("Add light") and state.apply("add light",
+                                                 lambda: session.add_light("point")):
+        state.select("light", len(session.scene.lights) - 1)
     imgui.same_line()
-    if imgui.button("Delete light") and editor.selection.kind == "light":
-        index = editor.selection.index
-        editor.apply("delete light", lambda: session.remove_light(index))
+    if imgui.button("Delete light") and state.selection.kind == "light":
+        index = state.selection.index
+        state.apply("delete light", lambda: session.remove_light(index))
     imgui.separator_text("Camera")
-    if imgui.selectable("Camera", editor.selection.kind == "camera")[0]:
-        editor.select("camera", 0)
+    if imgui.selectable("Camera", state.selection.kind == "camera")[0]:
+        state.select("camera", 0)
     imgui.end()
 
 
 # --- assets ---
 
 
-def assets(editor: Editor, layout: Layout) -> None:
-    session = editor.session
+def assets(state: EditorState, layout: Layout) -> None:
+    session = state.session
     begin("Assets", layout)
     imgui.separator_text("Materials")
     names = list(session.materials)
     for index in visible_rows(len(names)):
         name = names[index]
-        chosen = editor.material_name() == name
+        chosen = state.material_name() == name
         if imgui.selectable(f"{name}  ({session.materials[name].shader.name})", chosen)[0]:
-            editor.chosen_material = name
-        editor.mark(f"material:{name}")
+            state.chosen_material = name
+        mark(state.rects, f"material:{name}")
         if imgui.begin_drag_drop_source():
             imgui.set_drag_drop_payload_py_id(MATERIAL_PAYLOAD, index)
             imgui.text(name)
@@ -280,29 +240,29 @@ def assets(editor: Editor, layout: Layout) -> None:
     shaders = sorted(session.library.shaders)
     if imgui.button("New") and shaders:
         name = unique("material", set(names))
-        if editor.apply(f"new {name}", lambda: session.add_material(name, shaders[0])):
-            editor.chosen_material = name
-    current = editor.material_name()
+        if state.apply(f"new {name}", lambda: session.add_material(name, shaders[0])):
+            state.chosen_material = name
+    current = state.material_name()
     if current is not None:
         imgui.same_line()
         if imgui.button("Duplicate"):
             copy = unique(f"{current} copy", set(names))
             material = session.materials[current]
             values = {p.name: material[p.name] for p in material.shader.declarations()}
-            if editor.apply(f"duplicate {current}", lambda: session.add_material(
+            if state.apply(f"duplicate {current}", lambda: session.add_material(
                     copy, material.shader.name, values)):
-                editor.chosen_material = copy
+                state.chosen_material = copy
         imgui.same_line()
         if imgui.button("Rename"):
-            editor.dialog = (f"rename material {current}", current)
+            state.dialog = RenameMaterial(current, current)
         imgui.same_line()
         if imgui.button("Delete"):
-            editor.apply(f"delete {current}", lambda: session.remove_material(current))
+            state.apply(f"delete {current}", lambda: session.remove_material(current))
     imgui.separator_text("Shaders")
-    failed = {d.path for found in editor.session.broken.values() for d in found}
+    failed = {d.path for found in state.session.broken.values() for d in found}
     for name in shaders:
         shader = session.library.shaders[name]
-        errors = editor.renderer.shader_errors.get(name)
+        errors = state.shader_errors().get(name)
         if errors:
             status = f"error: {errors[0].message}"
         elif shader.source.path in failed:
@@ -316,15 +276,14 @@ def assets(editor: Editor, layout: Layout) -> None:
 # --- errors ---
 
 
-def errors(editor: Editor, layout: Layout) -> None:
+def errors(state: EditorState, layout: Layout) -> None:
     begin("Errors", layout)
-    lines = [d.format().splitlines()[0] for d in editor.diagnostics()]
-    lines += editor.draw_errors.messages + editor.messages
+    lines = [d.format().splitlines()[0] for d in state.diagnostics()]
+    lines += state.draw_errors + state.messages
     if not lines:
         imgui.text_disabled("no errors")
     for line in lines:
         imgui.text_wrapped(line)
-    if editor.messages and imgui.button("Clear messages"):
-        editor.messages.clear()
-        editor.draw_errors.messages.clear()
+    if state.messages and imgui.button("Clear messages"):
+        state.clear_messages()
     imgui.end()

@@ -35,12 +35,12 @@ def _canvas_class() -> type:
         raise WindowError(f"cannot open a window: glfw is not usable ({error})") from None
 
     class EditorWindow(RenderCanvas):
-        """Closing asks first while there are unsaved changes (Editor.request_quit)."""
+        """Closing asks first while there are unsaved changes (EditorState.request_quit)."""
 
         editor: Editor | None = None
 
         def _on_want_close(self, *args: object) -> None:  # rendercanvas's close hook
-            if self.editor is not None and not self.editor.quit_requested:
+            if self.editor is not None and not self.editor.state.quit_requested:
                 glfw.set_window_should_close(self._window, 0)
                 self.editor.ask_to_quit()
 
@@ -119,7 +119,7 @@ def _run(session: Session, screenshot: Path | None) -> None:
     editor = Editor(session, canvas)
     canvas.editor = editor  # type: ignore[attr-defined]
     if editor.session.actors:
-        editor.select("actor", 0)
+        editor.state.select("actor", 0)
     failures: list[BaseException] = []
 
     def capture() -> None:
@@ -129,7 +129,7 @@ def _run(session: Session, screenshot: Path | None) -> None:
         except BaseException as error:  # re-raised once the loop is done
             failures.append(error)
         finally:
-            editor.quit_requested = True
+            editor.state.quit_requested = True
             canvas.close()  # type: ignore[attr-defined]
 
     def watch() -> None:
