@@ -1,27 +1,14 @@
-"""GLSL targets: everything that depends on where the generated GLSL runs.
-
-A target provides
-- the dialect: how resources are declared (Vulkan descriptor sets, or OpenGL's flattened
-  binding points) and how the vertex stage finds its actor (the instance index);
-- the template values: the templates in wgshlb/shaders/ are shared, and every `$name` in
-  them (layout qualifiers, the light count, the vertex inputs, the varyings) is filled
-  from the binding contract (bindings.py) in the target's dialect;
-- the language rules: the names its templates declare in the user's scope, which the
-  checker reserves (`load_library(..., rules=target.language_rules)`);
-- the stored-type policy of its uniform blocks (layout/storage.py), so its layouts
-  (`target.layout(properties)`);
-- its limits (the largest material block, the textures a material takes), checked by
-  `target.check(shader)`, which the assembly (glsl/assemble.py) runs too.
-
-Every uniform block of every target says std140: relying on the default layout is what
-breaks on GL, where Mesa's default `shared` layout is std430.
-"""
+"""GLSL targets (vulkan, gl, trace): everything that depends on where the generated GLSL
+runs - its dialect, the templates' `$name` values, the language rules, the stored-type
+policy and the limits `target.check(shader)` enforces (README, "The target contract").
+Every uniform block says std140, except the material block of GL_SHARED's dialect: the
+default layout is what breaks on GL, where Mesa's `shared` is std430."""
 
 from __future__ import annotations
 
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from types import MappingProxyType
 
@@ -65,6 +52,9 @@ class Dialect:
     instance_index: str  # the actor's index in the vertex stage
     instance_declarations: str  # what `instance_index` needs declared
     glslang_options: tuple[str, ...]  # glslangValidator's options for these semantics
+    # How the material block is packed: std140, or GL's default `shared` layout (a port's
+    # mistake, see OPENGL_SHARED_GLSL).
+    material_packing: str = "std140"
 
     def texture_slots(self, index: int) -> TextureSlots:
         """Where a material's texture `index` (declaration order) is bound."""
@@ -92,6 +82,8 @@ class Dialect:
         """The layout qualifier of one buffer of the binding contract."""
         resource = bindings.resource(block)
         packing = "std140" if resource.kind == "uniform" else "std430"
+        if block == "MaterialBlock":
+            packing = self.material_packing
         if self.descriptor_sets:
             return f"layout({packing}, set = {resource.group}, binding = {resource.binding})"
         return f"layout({packing}, binding = {bindings.flattened_binding(block)})"
@@ -114,6 +106,11 @@ OPENGL_GLSL = Dialect(
     ),
     glslang_options=(),
 )
+# The GL dialect with the material block in GL's default layout, filled with std140 bytes
+# anyway: the mistake a port makes, which `render --backend gl --gl-layout shared` and
+# compare.py show.
+OPENGL_SHARED_GLSL = replace(OPENGL_GLSL, name=f"{OPENGL_GLSL.name}, the material block shared",
+                             material_packing="shared")
 
 
 def _declarations(attributes: Sequence[bindings.Attribute], qualifier: str) -> str:
@@ -192,6 +189,12 @@ class Target:
         function-like macros, which would expand the function's declaration."""
         return LanguageRules(function_macros(self.scope_text))
 
+    @property
+    def validator(self) -> str:
+        """What compiles this target's GLSL to check it (`wgshlb check`): "naga", through
+        wgpu in the compile worker, for the Vulkan dialect wgpu runs; else "glslang"."""
+        return "naga" if self.dialect is VULKAN_GLSL else "glslang"
+
     def layout(self, properties: Sequence[Property]) -> BlockLayout:
         """The material block as this target declares it."""
         return layout_block(properties, BLOCK_RULES, self.storage)
@@ -251,6 +254,8 @@ GL = Target(
     max_block_size=16384,  # OpenGL 4.5's minimum GL_MAX_UNIFORM_BLOCK_SIZE
     block_limit="OpenGL 4.5 guarantees",
 )
+# GL whose material block is packed `shared` (OPENGL_SHARED_GLSL); not a target of its own.
+GL_SHARED = replace(GL, dialect=OPENGL_SHARED_GLSL)
 
 _NO_PIXEL = ("is not ray-traceable: a compute shader has no neighbouring pixels to take "
              "derivatives from")

@@ -1,18 +1,9 @@
-"""A cache of checked .shlb files keyed by their content, so unchanged files are not
-parsed again. The key also covers the wgshlb version, the front end's own sources
-(grammar, checks, model), the stored classes' fields and the rules the checker was given
-(the names a target's templates reserve), so a changed wgshlb or another target never
-reads stale results.
-
-An entry is data, never code: one line of JSON naming the format, its version, the key
-the entry was stored under and the SHA-256 of the rest, then the checked result as JSON.
-Loading builds only the classes of `_CLASSES`, each field checked against its annotation.
-The source text is not stored (the key is a hash of it): the caller's `SourceFile` is put
-back where the shaders refer to it. Whatever else is at an entry's path (a truncated or
-flipped entry, another key's entry, a pickle, a FIFO, a directory, a result of the wrong
-shape) is a miss: the file is checked again and its entry rewritten. The folder is kept
-under `max_bytes` by deleting the least recently used entries, and only files named like
-entries."""
+"""A cache of checked .shlb files keyed by their content (and the wgshlb version, the front
+end's sources, the stored classes' fields and the checker's rules): a FileChecker for
+`load_library` (language/library.py). An entry is data, never code: a JSON header line,
+then the result, each field checked against its annotation on load; whatever else is at
+an entry's path is a miss. The folder is kept under `max_bytes` (README, "Skipping what
+a scene does not need")."""
 
 from __future__ import annotations
 

@@ -1,11 +1,15 @@
-"""Loading .shlb files and folders into a library of checked shaders."""
+"""Loading .shlb files and folders into a library of checked shaders: reading a file,
+checking it (through a checker passed in, such as language/cache.py's ParseCache, or
+none), and the one rule that shader names are unique across a library (README,
+"Architecture")."""
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from wgshlb import files
 from wgshlb.diagnostics import Diagnostic, SourceFile, at
@@ -13,9 +17,6 @@ from wgshlb.language.model import Shader
 from wgshlb.language.parser import parse
 from wgshlb.language.rules import NO_TARGET, LanguageRules
 from wgshlb.language.semantics import check_shader
-
-if TYPE_CHECKING:
-    from wgshlb.language.cache import ParseCache
 
 
 @dataclass
@@ -62,10 +63,8 @@ def check_file(source: SourceFile, rules: LanguageRules = NO_TARGET) -> FileResu
     first: dict[str, int] = {}
     for decl in decls:
         if decl.name in first:
-            line, col = source.position(first[decl.name])
-            diagnostics.append(at(source, decl.offset, f"duplicate shader name '{decl.name}' "
-                                                       f"(first defined at {source.path}:"
-                                                       f"{line}:{col})"))
+            diagnostics.append(duplicate_name(source, decl.offset, decl.name,
+                                              defined_at(source, first[decl.name])))
             continue
         first[decl.name] = decl.offset
         result.declared.append((decl.name, decl.offset))
@@ -74,6 +73,40 @@ def check_file(source: SourceFile, rules: LanguageRules = NO_TARGET) -> FileResu
         if shader is not None:
             result.shaders.append(shader)
     return result
+
+
+class FileChecker(Protocol):
+    """What checks one file for a library: ParseCache (language/cache.py), or UNCACHED."""
+
+    def check_file(self, source: SourceFile, rules: LanguageRules = NO_TARGET
+                   ) -> FileResult: ...
+
+
+class _Uncached:
+    def check_file(self, source: SourceFile, rules: LanguageRules = NO_TARGET) -> FileResult:
+        return check_file(source, rules)
+
+
+UNCACHED: FileChecker = _Uncached()  # checks every file again
+
+
+def defined_at(source: SourceFile, offset: int) -> str:
+    """Where a declaration is, as a duplicate's message names it: path:line:col."""
+    line, col = source.position(offset)
+    return f"{source.path}:{line}:{col}"
+
+
+def duplicate_name(source: SourceFile, offset: int, name: str, first: str) -> Diagnostic:
+    return at(source, offset, f"duplicate shader name '{name}' (first defined at {first})")
+
+
+def duplicate_names(source: SourceFile, declared: list[tuple[str, int]],
+                    first: Mapping[str, str]) -> list[Diagnostic]:
+    """The rule that a library's shader names are unique: a diagnostic at each of the
+    (name, offset) pairs `declared` in `source` whose name `first` holds (name -> where
+    another file of the library declared it, as `defined_at` writes it)."""
+    return [duplicate_name(source, offset, name, first[name])
+            for name, offset in declared if name in first]
 
 
 def parse_source(source: SourceFile, rules: LanguageRules = NO_TARGET,
@@ -110,13 +143,15 @@ def shlb_files(paths: list[Path]) -> tuple[list[Path], list[Diagnostic]]:
     return unique, problems
 
 
-def load_library(paths: list[Path], cache: ParseCache | None = None,
+def load_library(paths: list[Path], cache: FileChecker | None = None,
                  rules: LanguageRules = NO_TARGET) -> Library:
     """Load shaders from files and folders; shader names must be unique across them.
 
-    With a cache, a file whose content was checked before (under the same rules) is not
-    parsed again. A target's `rules` (`Target.language_rules`) reserve its templates' names.
+    With a cache (a FileChecker), a file whose content was checked before (under the same
+    rules) is not parsed again. A target's `rules` (`Target.language_rules`) reserve its
+    templates' names.
     """
+    checker = UNCACHED if cache is None else cache
     found, diagnostics = shlb_files(paths)
     library = Library(diagnostics=diagnostics, files=[str(f) for f in found])
     declared: dict[str, str] = {}  # shader name -> where it was first declared
@@ -125,16 +160,11 @@ def load_library(paths: list[Path], cache: ParseCache | None = None,
         if isinstance(source, Diagnostic):
             library.diagnostics.append(source)
             continue
-        result = cache.check_file(source, rules) if cache else check_file(source, rules)
+        result = checker.check_file(source, rules)
         library.diagnostics += result.diagnostics
-        duplicates = set()
-        for name, offset in result.declared:
-            if name in declared:
-                duplicates.add(name)
-                library.diagnostics.append(at(source, offset, (
-                    f"duplicate shader name '{name}' (first defined at {declared[name]})")))
-            else:
-                line, col = source.position(offset)
-                declared[name] = f"{source.path}:{line}:{col}"
+        library.diagnostics += duplicate_names(source, result.declared, declared)
+        duplicates = {name for name, _ in result.declared if name in declared}
+        declared.update((name, defined_at(source, offset))
+                        for name, offset in result.declared if name not in declared)
         library.shaders.update((s.name, s) for s in result.shaders if s.name not in duplicates)
     return library

@@ -98,3 +98,10 @@ class ActorTable:
         if kind not in self.lod_kinds:
             self.lod_kinds.append(kind)
         return self.lod_kinds.index(kind)
+
+
+def current_table(table: ActorTable | None, actors: list[RenderActor]) -> ActorTable:
+    """`table` brought up to date when it stands for `actors` still, else a new table."""
+    if table is not None and table.same_actors(actors) and table.refresh():
+        return table
+    return ActorTable(actors)

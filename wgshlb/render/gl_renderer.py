@@ -1,22 +1,16 @@
 """The OpenGL backend (`wgshlb render --backend gl`): the same frame plan (plan.py) drawn
-through OpenGL 4.5 core (moderngl on EGL, gpu/gl.py) from the `gl` target's GLSL.
-
-As the original C++ program did, each material's block is filled at the offsets the GL
-driver reports for it (queried once per program, not assumed). With
-`gl_layout="shared"` the block is declared with GL's default layout and filled with
-the std140 bytes anyway: the mistake a port makes, which compare.py measures.
-
-What differs from Vulkan and is handled here: bindings are flat (the gl target's); the
-first instance is a uniform (gl_InstanceID counts from 0); reversed Z needs
-glClipControl(GL_LOWER_LEFT, GL_ZERO_TO_ONE); GL's rows start at the bottom, so the
-image is flipped on readback; GL drops vertex inputs a program does not read, so the
-vertex format pads them. MSAA is not offered on this backend.
-"""
+through OpenGL 4.5 core (moderngl on EGL, gpu/gl.py) from the `gl` target's GLSL, each
+material's block filled at the offsets the driver reports (or, `gl_layout="shared"`, the
+std140 bytes in a block of GL's default layout: a port's mistake). Programs follow the
+one cache policy (programs.py); every GL object goes with its Shader, Material or Image
+(README, "GL and Vulkan side by side")."""
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+import weakref
+from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -28,13 +22,13 @@ from wgshlb.glsl.bindings import (
     flattened_binding,
     texture_unit,
 )
-from wgshlb.glsl.targets import GL
+from wgshlb.glsl.targets import GL, GL_SHARED, Target
 from wgshlb.gpu.gl import DriverUniform, block_uniforms, gl_context, gl_functions
-from wgshlb.language.model import Shader
 from wgshlb.layout.block import member_view
 from wgshlb.material import Material
 from wgshlb.render.frame_data import ACTOR_DTYPE
 from wgshlb.render.plan import FramePlan, FramePlanner, GroupKey
+from wgshlb.render.programs import GpuObjects, Programs
 from wgshlb.render.renderer import RenderedFrame
 from wgshlb.render.stats import FrameStats, FrameTimes
 from wgshlb.scene.build import RenderActor
@@ -43,7 +37,9 @@ from wgshlb.scene.model import Scene
 from wgshlb.texture.images import mip_chain
 from wgshlb.texture.texture import Sampling, Texture
 
-GL_LAYOUTS = ("std140", "shared")
+# --gl-layout: the material block in std140, or in GL's default `shared` layout.
+GL_TARGETS: dict[str, Target] = {"std140": GL, "shared": GL_SHARED}
+GL_LAYOUTS = tuple(GL_TARGETS)
 _BLOCK = "MaterialBlock"
 # ((width, height), moderngl framebuffer, its GL name, color, depth): one target for the
 # process's context.
@@ -57,10 +53,34 @@ class GlBackendError(RuntimeError):
 
 @dataclass(eq=False)
 class _GlProgram:
+    """A program's `gpu.module` here; its `gpu.variants` are its vertex arrays by mesh key."""
+
     program: Any  # moderngl.Program
     block_size: int
     uniforms: dict[str, DriverUniform]  # the material block as the driver laid it out
-    arrays: dict[str, Any] = field(default_factory=dict)  # mesh key -> VertexArray
+
+
+# GL objects are deleted only while the context is current, so what dies between frames
+# waits in a renderer's `released` list until its next frame (or close).
+def _release_program(released: list[Any], gpu: GpuObjects) -> None:
+    released.extend(gpu.variants.values())
+    if gpu.module is not None:
+        released.append(gpu.module.program)
+    gpu.clear()
+
+
+def _release_block(blocks: dict[int, tuple[int, Any]], material_id: int,
+                   released: list[Any]) -> None:
+    entry = blocks.pop(material_id, None)
+    if entry is not None:
+        released.append(entry[1])
+
+
+def _release_textures(textures: dict[tuple, Any], watched: set[int], image_id: int,
+                      released: list[Any]) -> None:
+    watched.discard(image_id)
+    for key in [k for k in textures if k[0] == image_id]:
+        released.append(textures.pop(key))
 
 
 class GlRenderer:
@@ -72,10 +92,15 @@ class GlRenderer:
         self.gl_layout = gl_layout
         self.context = gl_context()
         self._gl = gl_functions()
-        self._programs: dict[str, _GlProgram] = {}  # by GLSL text
-        self._fragments: dict[int, tuple[Shader, str]] = {}  # id(Shader) -> (it, its GLSL)
+        self._released: list[Any] = []  # GL objects to delete while the context is current
+        # Compiled by the driver when first drawn (GlBackendError with its log on refusal).
+        self._programs = Programs(partial(assemble_fragment, target=GL_TARGETS[gl_layout]),
+                                  isolate=False, background=False,
+                                  release=partial(_release_program, self._released))
         self._meshes: dict[str, tuple[Any, Any, int]] = {}  # key -> (vbo, ibo, indices)
-        self._textures: dict[tuple, Any] = {}  # (id(image), srgb, Sampling) -> (it, image)
+        # Each entry popped (its objects released) when its Image or Material dies.
+        self._textures: dict[tuple, Any] = {}  # (id(image), srgb, Sampling) -> texture
+        self._watched: set[int] = set()  # ids of the Images with a finalizer
         self._blocks: dict[int, tuple[int, Any]] = {}  # id(material) -> (version, buffer)
         self._vertex = GL.vertex_source()
         self._planner = FramePlanner(self._material_group)
@@ -86,22 +111,32 @@ class GlRenderer:
 
     def close(self) -> None:
         """Release this renderer's GL objects (the context is the process's: kept)."""
-        for program in self._programs.values():
-            for array in program.arrays.values():
-                array.release()
-            program.program.release()
+        self._programs.close()
         for vertices, indices, _ in self._meshes.values():
-            vertices.release()
-            indices.release()
-        for made, _ in self._textures.values():
-            made.release()
-        for _, buffer in self._blocks.values():
-            buffer.release()
-        self._programs.clear()
-        self._fragments.clear()
+            self._released += (vertices, indices)
+        self._released += self._textures.values()
+        self._released += (buffer for _, buffer in self._blocks.values())
         self._meshes.clear()
         self._textures.clear()
+        self._watched.clear()
         self._blocks.clear()
+        self._release_dead()
+
+    def _release_dead(self) -> None:
+        """Delete the GL objects whose owners died (the context made current first)."""
+        if self._released:
+            gl_context()
+            for made in self._released:
+                made.release()
+            self._released.clear()
+
+    def gl_object_counts(self) -> dict[str, int]:
+        """Live cache entries: materials (their blocks), meshes, textures, shaders (Shader
+        objects seen), programs (distinct GLSL), pipelines (vertex arrays)."""
+        counts = self._programs.counts()
+        del counts["compiles_pending"]  # none: the driver compiles as it draws
+        return {"materials": len(self._blocks), "meshes": len(self._meshes),
+                "textures": len(self._textures), **counts}
 
     sample_bytes = 16 + 4  # rgba32float color and depth32float
 
@@ -119,36 +154,24 @@ class GlRenderer:
     def __exit__(self, *exc_info: object) -> None:
         self.close()
 
-    def _fragment(self, material: Material) -> str:
-        """The material's shader's GLSL, assembled once per Shader (asked for every draw):
-        the cache holds the Shader, so its id is not reused while the entry lives."""
-        shader = material.shader
-        kept = self._fragments.get(id(shader))
-        if kept is not None:
-            return kept[1]
-        glsl = assemble_fragment(shader, GL).glsl
-        if self.gl_layout == "shared":
-            declared = GL.dialect.resource_layout("MaterialBlock")
-            glsl = glsl.replace(f"{declared} uniform {_BLOCK}", declared.replace(
-                "std140", "shared") + f" uniform {_BLOCK}", 1)
-        self._fragments[id(shader)] = (shader, glsl)
-        return glsl
-
-    def _program(self, material: Material) -> _GlProgram:
-        glsl = self._fragment(material)
-        found = self._programs.get(glsl)
-        if found is None:
+    def _program(self, material: Material) -> GpuObjects:
+        """The material's shader's program as linked here (`module`, a _GlProgram)."""
+        program = self._programs.state(material.shader).program
+        gpu = program.gpu
+        if gpu.module is None:
             try:
-                program = self.context.program(vertex_shader=self._vertex, fragment_shader=glsl)
+                linked = self.context.program(vertex_shader=self._vertex,
+                                              fragment_shader=program.glsl)
             except Exception as error:  # moderngl's compile or link error, with the log
                 raise GlBackendError(f"the GL driver refused shader "
                                      f"'{material.shader.name}': {error}") from None
-            size, uniforms = block_uniforms(program.glo, _BLOCK)
-            found = self._programs[glsl] = _GlProgram(program, size, uniforms)
-        return found
+            size, uniforms = block_uniforms(linked.glo, _BLOCK)
+            gpu.module = _GlProgram(linked, size, uniforms)
+        return gpu
 
     def _material_group(self, material: Material) -> tuple[GroupKey, int]:
-        return (self._fragment(material), id(material)), 0
+        # Grouped, and so sorted, by the GLSL text: each material its own group.
+        return (self._programs.state(material.shader).program.glsl, id(material)), 0
 
     def _block_bytes(self, material: Material, program: _GlProgram) -> bytes:
         """The material's values where the driver says they go (std140 mode); its std140
@@ -186,6 +209,11 @@ class GlRenderer:
             buffer = kept[1]
             buffer.write(data)
         stats.material_bytes += len(data)
+        if kept is None:
+            weakref.finalize(material, _release_block, self._blocks, id(material),
+                             self._released).atexit = False
+        elif buffer is not kept[1]:
+            self._released.append(kept[1])
         self._blocks[id(material)] = (material.version, buffer)
         return buffer
 
@@ -197,10 +225,11 @@ class GlRenderer:
                                          len(mesh.indices))
         return found
 
-    def _vertex_array(self, program: _GlProgram, key: str, mesh: MeshData) -> tuple[Any, int]:
+    def _vertex_array(self, gpu: GpuObjects, key: str, mesh: MeshData) -> tuple[Any, int]:
         vbo, ibo, count = self._mesh(key, mesh)
-        array = program.arrays.get(key)
+        array = gpu.variants.get(key)
         if array is None:
+            program: _GlProgram = gpu.module
             formats, names = [], []
             for attribute, name in zip(VERTEX_ATTRIBUTES, VERTEX_DTYPE.names, strict=True):
                 size = VERTEX_DTYPE.fields[name][0].itemsize
@@ -209,7 +238,7 @@ class GlRenderer:
                     names.append(attribute.name)
                 else:  # dropped by the driver: skip its bytes
                     formats.append(f"{size}x")
-            array = program.arrays[key] = self.context.vertex_array(
+            array = gpu.variants[key] = self.context.vertex_array(
                 program.program, [(vbo, " ".join(formats), *names)], index_buffer=ibo,
                 index_element_size=4)
         return array, count
@@ -219,7 +248,7 @@ class GlRenderer:
         key = (id(texture.image), texture.srgb, sampling)
         found = self._textures.get(key)
         if found is not None:
-            return found[0]
+            return found
         GL_ = self._gl
         levels = mip_chain(texture.image.pixels, texture.srgb) if sampling.mipmaps \
             else [texture.image.pixels]
@@ -241,7 +270,11 @@ class GlRenderer:
         GL_.glTexParameteri(GL_.GL_TEXTURE_2D, GL_.GL_TEXTURE_MAX_LEVEL, len(levels) - 1)
         for axis in (GL_.GL_TEXTURE_WRAP_S, GL_.GL_TEXTURE_WRAP_T):
             GL_.glTexParameteri(GL_.GL_TEXTURE_2D, axis, getattr(GL_, _WRAP[sampling.wrap]))
-        self._textures[key] = (made, texture.image)  # the image: its id stays its own
+        self._textures[key] = made
+        if id(texture.image) not in self._watched:
+            self._watched.add(id(texture.image))
+            weakref.finalize(texture.image, _release_textures, self._textures, self._watched,
+                             id(texture.image), self._released).atexit = False
         return made
 
     def _framebuffer(self, width: int, height: int) -> Any:
@@ -284,6 +317,7 @@ class GlRenderer:
         plan = self.prepare(scene, actors, width, height)
         stats = plan.stats
         context = gl_context()  # current again: a wgpu device may have been made since
+        self._release_dead()
         target = self._framebuffer(width, height)
         target.use()
         context.enable(context.DEPTH_TEST)
@@ -301,14 +335,15 @@ class GlRenderer:
         stats.actor_bytes += len(plan.actor_bytes)
         planned = time.perf_counter()
         for run in plan.runs:
-            program = self._program(run.material)
+            gpu = self._program(run.material)
+            program: _GlProgram = gpu.module
             self._material_buffer(run.material, program, stats).bind_to_uniform_block(
                 flattened_binding("MaterialBlock"))
             for index, texture in enumerate(run.material.textures.values()):
                 self._texture(texture).use(location=texture_unit(index))
             if "wgshlb_baseInstance" in program.program:
                 program.program["wgshlb_baseInstance"].value = run.first_instance
-            array, count = self._vertex_array(program, run.mesh_key, run.mesh)
+            array, count = self._vertex_array(gpu, run.mesh_key, run.mesh)
             array.render(context.TRIANGLES, vertices=count, instances=run.instance_count)
         encoded = time.perf_counter()
         data = target.read(components=4, dtype="f4")

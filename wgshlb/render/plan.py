@@ -22,7 +22,7 @@ from functools import cached_property
 import numpy as np
 
 from wgshlb.material import CHANGES, Material
-from wgshlb.render.actor_table import ActorTable
+from wgshlb.render.actor_table import ActorTable, current_table
 from wgshlb.render.frame_data import (
     actor_records,
     camera_record,
@@ -131,10 +131,9 @@ class FramePlanner:
         self._answers: _Answers | None = None
 
     def _current(self, actors: list[RenderActor]) -> tuple[ActorTable, _Answers]:
-        table, answers = self._table, self._answers
-        if table is None or answers is None or not table.same_actors(actors) \
-                or not table.refresh():
-            table = self._table = ActorTable(actors)
+        table, answers = current_table(self._table, actors), self._answers
+        if table is not self._table or answers is None:
+            self._table = table
             answers = self._answers = _Answers(table, self._generation())
         else:
             answers.forget_changed(table, self._generation())

@@ -1,12 +1,9 @@
-"""Fragment programs: each Shader's assembled GLSL, its compile in the worker (blocking or
-in the background), its pipelines per (color format, sample count), the last good
-program of each shader name, and the magenta fallback.
-
-Lifetimes: a Program is shared by every Shader object with the same GLSL and lives as
-long as one of them does (or a material still draws with it as its last good version);
-then it and its pipelines are released. Shaders are tracked by identity with a
-finalizer, so this module keeps none of them alive and never hashes one.
-"""
+"""The one program cache policy of every backend (the rasterizer, the ray tracer's shading
+kernels, the GL backend): each Shader's assembled GLSL, its check in the compile worker
+(blocking or in the background) or none, proven shaders, the last good program of each
+shader name, the magenta fallback, and release when unreferenced. A backend says how a
+program is assembled and keeps what it makes of one in `Program.gpu` (README,
+"Architecture"). Shaders are tracked by identity with a finalizer: none is kept alive."""
 
 from __future__ import annotations
 
@@ -14,20 +11,16 @@ import enum
 import hashlib
 import itertools
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass, field
-from typing import Protocol
-
-import wgpu
+from typing import Any, Protocol
 
 from wgshlb.diagnostics import Diagnostic, DiagnosticError
-from wgshlb.glsl.assemble import AssembledShader, assemble_fragment, records_per_buffer
+from wgshlb.glsl.assemble import AssembledShader, records_per_buffer
 from wgshlb.glsl.bindings import FRAGMENT_OUTPUT_LOCATION
 from wgshlb.glsl.compile import IsolatedCompiler
-from wgshlb.glsl.pipeline_state import create_material_pipeline, vertex_module
 from wgshlb.glsl.proven import ProvenShaders
 from wgshlb.language.model import Shader
-from wgshlb.render.stats import FrameStats
 
 # Drawn where a material has no good version of its shader, as Unity's magenta: a color
 # no shipped shader produces by accident. It reads no material block.
@@ -72,6 +65,20 @@ def layout_signature(assembled: AssembledShader) -> LayoutSignature:
 
 
 @dataclass(eq=False)
+class GpuObjects:
+    """What a backend made of one program, released with it (see Programs' `release`)."""
+
+    # Made once: a wgpu shader module, a compute kernel, a linked GL program.
+    module: Any = None
+    # Made per use: pipelines by (color format, sample count), GL vertex arrays by mesh.
+    variants: dict[Hashable, Any] = field(default_factory=dict)
+
+    def clear(self) -> None:
+        self.module = None
+        self.variants.clear()
+
+
+@dataclass(eq=False)
 class Program:
     key: str  # of the GLSL text
     glsl: str
@@ -82,8 +89,7 @@ class Program:
     status: Status = Status.PENDING
     diagnostics: list[Diagnostic] = field(default_factory=list)
     names: set[str] = field(default_factory=set)
-    module: wgpu.GPUShaderModule | None = None
-    pipelines: dict[tuple[str, int], wgpu.GPURenderPipeline] = field(default_factory=dict)
+    gpu: GpuObjects = field(default_factory=GpuObjects)
 
 
 @dataclass(eq=False)
@@ -99,29 +105,32 @@ def _glsl_key(glsl: str) -> str:
     return hashlib.sha256(glsl.encode("utf-8")).hexdigest()[:16]
 
 
-class Programs:
-    """Shader objects to compiled programs and pipelines.
+Assemble = Callable[[Shader], AssembledShader]  # a Shader's GLSL for the backend's target
+Release = Callable[[GpuObjects], None]  # frees what a backend made of a dead program
 
-    - not `isolate`: compiled in this process when first drawn (trusted shaders only: a
-      naga abort would end the process);
-    - `isolate`, not `background`: compiled in the worker at first sight, blocking;
+
+class Programs:
+    """Shader objects to programs, by how `assemble` makes their GLSL:
+
+    - not `isolate`: no worker check (trusted shaders, or a GL driver that compiles them
+      itself: the backend makes its objects when first drawn);
+    - `isolate`, not `background`: checked in the worker at first sight, blocking;
     - `isolate` and `background`: submitted to the worker; `poll()` collects answers.
     With `proven` (glsl/proven.py), a GLSL text the worker passed before is ready without
-    it, and each one it passes now is remembered.
+    it, and each one it passes now is remembered. A program lives while a Shader with its
+    GLSL does, or while a material still draws with it as its last good version; then
+    `release`, if given, frees what the backend made of it (wgpu's objects need none).
     """
 
-    def __init__(self, device: wgpu.GPUDevice,
-                 layout: Callable[[int], wgpu.GPUPipelineLayout], *,
-                 isolate: bool, background: bool, compiler: Compiler | None = None,
-                 batched: bool = False, proven: ProvenShaders | None = None) -> None:
-        self.device = device
-        self.batched = batched  # materials read from arrays of records (render/batches.py)
+    def __init__(self, assemble: Assemble, *, isolate: bool, background: bool,
+                 compiler: Compiler | None = None, proven: ProvenShaders | None = None,
+                 release: Release | None = None) -> None:
+        self._assemble = assemble
         self._proven = proven
+        self._release = release
         self.isolate = isolate or compiler is not None
         self.background = background and self.isolate
         self.errors: dict[str, list[Diagnostic]] = {}  # shader name -> why it failed
-        self._layout = layout  # the pipeline layout for a count of material textures
-        self._vertex = vertex_module(device)
         self._compiler = compiler
         self._own_compiler = compiler is None  # started here, so closed here
         # id(Shader) -> state, until it dies. Public for the renderer's per-material fast
@@ -149,8 +158,10 @@ class Programs:
                 self._compiler.discard(request)
         self.states.clear()
         self._pending.clear()
-        self.fallback.module = None
-        self.fallback.pipelines.clear()
+        for program in [*self._programs.values(), self.fallback]:
+            if self._release is not None:
+                self._release(program.gpu)
+            program.gpu.clear()
 
     def _worker(self) -> Compiler:
         if self._compiler is None:
@@ -164,7 +175,7 @@ class Programs:
         if state is not None:
             return state
         try:
-            assembled = assemble_fragment(shader, batched=self.batched)
+            assembled = self._assemble(shader)
         except DiagnosticError as error:  # the target refuses it (e.g. a block too large)
             if not self.background:
                 raise
@@ -176,6 +187,9 @@ class Programs:
                               next(self._serials), len(shader.textures),
                               records_per_buffer(assembled.layout, assembled.target))
             self._programs[key] = program
+            if self._release is not None:
+                # Holds the objects, not the program: run when the program dies.
+                weakref.finalize(program, self._release, program.gpu).atexit = False
             program.names.add(shader.name)
             self._start(program, assembled)
         else:
@@ -265,24 +279,23 @@ class Programs:
     def last_good(self, name: str) -> Program | None:
         return self._last_good.get(name)
 
-    # --- pipelines ---
-
-    def pipeline(self, program: Program, color_format: str, sample_count: int,
-                 stats: FrameStats) -> wgpu.GPURenderPipeline:
-        pipeline = program.pipelines.get((color_format, sample_count))
-        if pipeline is None:
-            if program.module is None:
-                program.module = self.device.create_shader_module(code=program.glsl,
-                                                                  label="material_frag")
-            pipeline = program.pipelines[(color_format, sample_count)] = \
-                create_material_pipeline(self.device, self._vertex, program.module,
-                                         color_format, sample_count,
-                                         self._layout(program.textures))
-            stats.pipelines_compiled += 1
-        return pipeline
-
     def counts(self) -> dict[str, int]:
         programs = list(self._programs.values())
         return {"shaders": len(self.states), "programs": len(programs),
-                "pipelines": sum(len(p.pipelines) for p in programs),
+                "pipelines": sum(len(p.gpu.variants) for p in programs),
                 "compiles_pending": len(self._pending)}
+
+
+def needs_worker(shaders: Iterable[Shader], assemble: Assemble,
+                 proven: ProvenShaders | None) -> bool:
+    """Whether isolated Programs over `assemble` and `proven` send one of `shaders` to the
+    compile worker: one whose GLSL is not proven (one its target refuses is reported at
+    its line, never compiled). What a caller asks to start the worker early."""
+    for shader in shaders:
+        try:
+            glsl = assemble(shader).glsl
+        except DiagnosticError:
+            continue
+        if proven is None or glsl not in proven:
+            return True
+    return False

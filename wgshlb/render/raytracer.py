@@ -1,46 +1,39 @@
 """The ray tracer (`wgshlb render --raytrace`): the same materials, shaded by the same
-`MainShader()`, with shadows and reflections, in wgpu compute shaders (GLSL through naga;
-wgpu-py has no ray-tracing API and lavapipe no ray queries).
-
-A frame: the scene's two-level BVH in view space, one bottom level per mesh
-(scene/bvh.py, cached, kept on the GPU) and one top level over the actors' boxes,
-rebuilt each frame. The trace kernel (shaders/trace_rays.glsl) makes the camera's rays
-(one a pixel, or four at MSAA 4's sample positions; `camera_rays` is the same rule in
-numpy) and finds each one's nearest hit; the CPU sorts the hits by material, and each
-material gets one dispatch of its shader's shading kernel (the trace target's GLSL,
-shaders/trace_shade.glsl) over its own hits, its lightVector casting a shadow ray per
-light. For a material whose scene entry sets `trace = { reflectivity = R }` the CPU
-makes the reflected rays of its hits and the same passes shade them: a bounce, repeated
-`bounces` times (no recursion in GLSL). Samples are averaged into pixels.
-"""
+`MainShader()`, with shadows and reflections, in wgpu compute shaders (GLSL through naga).
+A frame: a two-level BVH in view space (scene/bvh.py), a trace kernel finding each ray's
+nearest hit, one dispatch of each material's shading kernel over its own hits, and
+`bounces` passes of mirror rays. It shares with the other backends the actor table
+(render/actor_table.py), the frame blocks (frame_data.py) and the program cache policy
+(programs.py); it culls nothing (README, "Ray tracing")."""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import wgpu
 
-from wgshlb.diagnostics import DiagnosticError
+from wgshlb.diagnostics import Diagnostic, DiagnosticError
 from wgshlb.glsl import bindings
 from wgshlb.glsl.assemble import assemble_fragment
-from wgshlb.glsl.compile import IsolatedCompiler
 from wgshlb.glsl.targets import TRACE
 from wgshlb.glsl.templates import TRACE_RAYS_TEMPLATE
 from wgshlb.gpu.device import request_device
 from wgshlb.material import Material
+from wgshlb.render.actor_table import ActorTable, current_table
 from wgshlb.render.frame_data import (
     actor_records,
     camera_record,
     lights_record,
     lights_sent,
-    model_matrices,
     normal_matrices,
     projection_matrix,
     view_matrix,
 )
+from wgshlb.render.programs import FAILED, Compiler, Programs
 from wgshlb.render.renderer import RenderedFrame, adapter_size_problem
 from wgshlb.render.resources import UNIFORM_USAGE, MaterialCache
 from wgshlb.render.stats import FrameStats, FrameTimes
@@ -194,6 +187,35 @@ def camera_rays(scene: Scene, projection: np.ndarray, width: int, height: int,
     return rays.reshape(-1, 12)
 
 
+def _reflected(rays: np.ndarray, hits: np.ndarray, instances: np.ndarray,
+               meshes: _SceneBuffers) -> np.ndarray:
+    """The mirror rays of hits: from the hit point off the surface, the direction
+    reflected about the interpolated normal turned to face the ray."""
+    t, u, v = hits[:, 0], hits[:, 1], hits[:, 2]
+    records = instances[hits[:, 4].astype(np.intp)]
+    corners = meshes.triangles[hits[:, 5].astype(np.intp)].astype(np.intp)
+    vertex = meshes.vertices.reshape(-1, 2, 4)
+    weights = np.stack([1 - u - v, u, v], axis=1)[..., None]
+    normal = (vertex[corners, 1, :3] * weights).sum(axis=1)
+    normal_matrix = np.transpose(records["normalMatrix"], (0, 2, 1))[:, :3, :3]
+    normal = np.einsum("nij,nj->ni", normal_matrix.astype(np.float64), normal)
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
+    direction = rays[:, 4:7].astype(np.float64)
+    point = rays[:, 0:3] + t[:, None] * direction
+    facing = np.where((normal * direction).sum(axis=1, keepdims=True) > 0, -normal, normal)
+    reflected = direction - 2 * (direction * facing).sum(axis=1, keepdims=True) * facing
+    step = REFLECTION_STEP * np.maximum(1.0, np.linalg.norm(point, axis=1, keepdims=True))
+    out = np.zeros((len(rays), 12), np.float32)
+    out[:, 0:3] = point + step * facing
+    out[:, 3], out[:, 7] = 0.0, 3.4e38
+    out[:, 4:7] = reflected
+    width = rays[:, 8] + rays[:, 9] * t
+    out[:, 8] = width
+    out[:, 9] = rays[:, 9] / np.linalg.norm(direction, axis=1) * np.linalg.norm(
+        reflected, axis=1)
+    return out
+
+
 @dataclass(eq=False)
 class _Frame:
     """One frame's scene on the GPU: the meshes, the instances, the materials by slot."""
@@ -245,8 +267,7 @@ class RayTracer:
     """Traces scenes; `render` has the Renderer's signature and outputs."""
 
     def __init__(self, device: wgpu.GPUDevice | None = None, shadows: bool = True,
-                 bounces: int = 1, isolate: bool = True,
-                 compiler: IsolatedCompiler | None = None,
+                 bounces: int = 1, isolate: bool = True, compiler: Compiler | None = None,
                  reflectivity: Mapping[int, float] | None = None) -> None:
         """`reflectivity`: id(Material) -> R in 0..1, for the materials that reflect
         (Session.reflectivity); others do not."""
@@ -255,9 +276,10 @@ class RayTracer:
         self.device = device or request_device()
         self.shadows, self.bounces = shadows, bounces
         self.reflectivity = dict(reflectivity or {})
-        self._compiler = compiler
-        self._own_compiler = compiler is None and isolate
-        self._isolate = isolate
+        # The shading kernels: each checked in the worker first (user code: naga may abort
+        # on it) unless the tracer was made not to isolate; a failure raises.
+        self._programs = Programs(partial(assemble_fragment, target=TRACE), isolate=isolate,
+                                  background=False, compiler=compiler)
         self._frame_layout = self.device.create_bind_group_layout(entries=[
             {"binding": b, "visibility": _COMPUTE, "buffer": {"type": "uniform"}}
             for b in (bindings.CAMERA_BINDING, bindings.LIGHTS_BINDING)])
@@ -278,7 +300,6 @@ class RayTracer:
         self._material_layout = MaterialLayouts(self.device, _COMPUTE)
         self._textures = TextureCache(self.device)
         self._materials = MaterialCache(self.device, self._material_layout, self._textures)
-        self._kernels: dict[str, wgpu.GPUComputePipeline] = {}  # by GLSL
         self._camera = self.device.create_buffer(size=256, usage=UNIFORM_USAGE)
         self._lights = self.device.create_buffer(size=1024, usage=UNIFORM_USAGE)
         self._frame_group = self.device.create_bind_group(layout=self._frame_layout, entries=[
@@ -289,6 +310,7 @@ class RayTracer:
             TRACE.expand(TRACE_RAYS_TEMPLATE),
             [self._frame_layout, self._empty_layout, self._trace_layout])
         self._meshes: tuple[dict[str, MeshData], _SceneBuffers] | None = None
+        self._table: ActorTable | None = None  # the actors of the last frame, as arrays
         # The flattened actors' meshes baked into world space, by their keys (the mesh's
         # and the model matrix): those of the last frame (see _placed).
         self._baked: dict[str, MeshData] = {}
@@ -301,14 +323,11 @@ class RayTracer:
         self._buffers: dict[str, wgpu.GPUBuffer] = {}  # see _scratch
 
     def close(self) -> None:
-        if self._compiler is not None and self._own_compiler:
-            self._compiler.close()
-            self._compiler = None
+        self._programs.close()
         self._materials.clear()
         self._textures.clear()
-        self._kernels.clear()
         self._buffers.clear()
-        self._meshes = self._mesh_gpu = None
+        self._meshes = self._mesh_gpu = self._table = None
         self._baked.clear()
 
     # Per ray: its rays, hits, colors and shaded-index buffers (48 + 32 + 16 + 4 bytes) and
@@ -337,21 +356,15 @@ class RayTracer:
             "module": module, "entry_point": "main"})
 
     def _shading_kernel(self, material: Material) -> wgpu.GPUComputePipeline:
-        """The material's shader's kernel, compiled in the worker first (user code: naga
-        may abort on it) unless the tracer was made not to isolate."""
-        assembled = assemble_fragment(material.shader, TRACE)
-        kernel = self._kernels.get(assembled.glsl)
-        if kernel is None:
-            if self._isolate:
-                if self._compiler is None:
-                    self._compiler = IsolatedCompiler()
-                problems = self._compiler.compile(assembled)
-                if problems:
-                    raise DiagnosticError(problems)
-            kernel = self._kernels[assembled.glsl] = self._pipeline(assembled.glsl, [
-                self._frame_layout, self._material_layout(len(material.shader.textures)),
+        """The material's shader's kernel (its program's `gpu.module`)."""
+        program = self._programs.state(material.shader).program
+        if program.status is FAILED:
+            raise DiagnosticError(program.diagnostics)
+        if program.gpu.module is None:
+            program.gpu.module = self._pipeline(program.glsl, [
+                self._frame_layout, self._material_layout(program.textures),
                 self._trace_layout, self._dispatch_layout])
-        return kernel
+        return program.gpu.module
 
     def _scene_meshes(self, meshes: dict[str, MeshData]) -> _SceneBuffers:
         """The meshes' concatenated arrays, made again when the set of meshes changes (by
@@ -375,13 +388,13 @@ class RayTracer:
         camera = scene.camera
         view = view_matrix(camera)
         projection = projection_matrix(camera, width / height)
-        drawn = [a for a in actors if a.visible]
+        table, drawn = self._visible(actors)
         stats.actors_hidden = len(actors) - len(drawn)
         self.device.queue.write_buffer(self._camera, 0,
                                        camera_record(camera, view, projection).tobytes())
         self.device.queue.write_buffer(self._lights, 0, lights_record(scene, view).tobytes())
-        if drawn:
-            frame = self._prepare(drawn, view)
+        if len(drawn):
+            frame = self._prepare(table, drawn, view)
             frame.width, frame.height, frame.samples = width, height, msaa
             frame.projection, frame.near_far = projection, (camera.near, camera.far)
             frame.background = scene.background
@@ -398,14 +411,19 @@ class RayTracer:
                              FrameTimes(update=trace.times.get("build", 0.0),
                                         gpu_readback=trace.times.get("gpu", 0.0)))
 
-    def _placed(self, drawn: list[RenderActor]) -> tuple[list[str], dict[str, MeshData],
-                                                          np.ndarray]:
-        """Each actor's mesh key, the meshes by key and the actors' model matrices: an
-        actor that FLAT_SQUEEZE or FLAT_SCALE calls flat gets its mesh baked into world
-        space (kept while it stays so) and the identity for a model."""
-        models = model_matrices(np.array([a.position for a in drawn], np.float64),
-                                np.array([a.rotation for a in drawn], np.float64),
-                                np.array([a.scale for a in drawn], np.float64))
+    def _visible(self, actors: list[RenderActor]) -> tuple[ActorTable, np.ndarray]:
+        """The actor table of `actors` (kept between frames) and the rows it draws: every
+        visible actor (one out of view still casts shadows and shows in mirrors)."""
+        table = self._table = current_table(self._table, actors)
+        return table, np.flatnonzero(table.visible)
+
+    def _placed(self, table: ActorTable, rows: np.ndarray
+                ) -> tuple[list[str], dict[str, MeshData], np.ndarray]:
+        """Each drawn actor's mesh key, the meshes by key and the actors' model matrices
+        (the table's rows): an actor that FLAT_SQUEEZE or FLAT_SCALE calls flat gets its
+        mesh baked into world space (kept while it stays so) and the identity for a model."""
+        drawn = [table.actors[row] for row in rows.tolist()]
+        models = table.models[rows]
         scales = np.linalg.svd(models[:, :3, :3], compute_uv=False)  # descending
         flat = scales[:, 2] <= np.maximum(scales[:, 0] * FLAT_SQUEEZE, FLAT_SCALE)
         keys = [a.mesh_key for a in drawn]
@@ -421,17 +439,11 @@ class RayTracer:
         self._baked = baked
         return keys, meshes, models
 
-    def _instances(self, drawn: list[RenderActor], keys: list[str], models: np.ndarray,
-                   view: np.ndarray, meshes: _SceneBuffers
-                   ) -> tuple[np.ndarray, np.ndarray, list[Material]]:
-        """The instance records (in top-level leaf order), the top level's nodes and the
-        materials by slot, of the actors placed by `_placed`."""
-        slots: dict[int, int] = {}
-        materials: list[Material] = []
-        for actor in drawn:
-            if id(actor.material) not in slots:
-                slots[id(actor.material)] = len(materials)
-                materials.append(actor.material)
+    @staticmethod
+    def _instances(slots: np.ndarray, keys: list[str], models: np.ndarray, view: np.ndarray,
+                   meshes: _SceneBuffers) -> tuple[np.ndarray, np.ndarray]:
+        """The instance records (in top-level leaf order) and the top level's nodes of the
+        actors placed by `_placed`, `slots` their materials' indices in the table."""
         # Each actor's view-space box: its mesh's root box, its 8 corners carried over.
         model_view = view @ models
         lows = np.array([meshes.lower[key] for key in keys], np.float64)
@@ -450,16 +462,19 @@ class RayTracer:
         records["normalMatrix"] = placed["normalMatrix"]
         records["viewToObject"] = np.transpose(np.linalg.inv(model_view[order]), (0, 2, 1))
         records["info"][:, 0] = [meshes.roots[keys[i]] for i in order]
-        records["info"][:, 1] = [slots[id(drawn[i].material)] for i in order]
-        return records, _nodes(top, len(meshes.nodes), 0), materials
+        records["info"][:, 1] = slots[order]
+        return records, _nodes(top, len(meshes.nodes), 0)
 
-    def _prepare(self, drawn: list[RenderActor], view: np.ndarray) -> _Frame:
-        """The frame's scene on the GPU. The meshes' arrays are uploaded when they change;
-        the top level (its nodes after the meshes', and the instances) every frame."""
+    def _prepare(self, table: ActorTable, rows: np.ndarray, view: np.ndarray) -> _Frame:
+        """The frame's scene on the GPU, the table's materials by slot. The meshes' arrays
+        are uploaded when they change; the top level (its nodes after the meshes', and
+        the instances) every frame."""
         built = time.perf_counter()
-        keys, by_key, models = self._placed(drawn)
+        keys, by_key, models = self._placed(table, rows)
         meshes = self._scene_meshes(by_key)
-        instances, top_nodes, materials = self._instances(drawn, keys, models, view, meshes)
+        instances, top_nodes = self._instances(table.material_ids[rows], keys, models, view,
+                                               meshes)
+        materials = table.materials
         gpu = self._mesh_gpu
         blas = len(meshes.nodes)
         if gpu is None or gpu[0] is not meshes or gpu[1].size < 32 * (blas + len(top_nodes)):
@@ -480,7 +495,7 @@ class RayTracer:
         triangle array), hit (1 or 0). No shading: what tests and benchmarks measure."""
         camera = scene.camera
         view = view_matrix(camera)
-        frame = self._prepare([a for a in actors if a.visible], view)
+        frame = self._prepare(*self._visible(actors), view)
         self.last_frame = frame
         hits, _ = self._pass(np.ascontiguousarray(rays, np.float32), frame, [], FrameStats(),
                              read_hits=True)
@@ -523,7 +538,7 @@ class RayTracer:
                 break
             incoming = rays if rays is not None else camera_rays(
                 scene, frame.projection, frame.width, frame.height, frame.samples)
-            rays = self._reflected(incoming[again], hits[again], instances, frame.meshes)
+            rays = _reflected(incoming[again], hits[again], instances, frame.meshes)
             active, weights = active[again], weights[again] * mirror[again]
             trace.bounce_rays += len(rays)
         trace.times["gpu"] = gpu
@@ -622,31 +637,9 @@ class RayTracer:
         compute.end()
         self.device.queue.submit([encoder.finish()])
 
-    @staticmethod
-    def _reflected(rays: np.ndarray, hits: np.ndarray, instances: np.ndarray,
-                   meshes: _SceneBuffers) -> np.ndarray:
-        """The mirror rays of hits: from the hit point off the surface, the direction
-        reflected about the interpolated normal turned to face the ray."""
-        t, u, v = hits[:, 0], hits[:, 1], hits[:, 2]
-        records = instances[hits[:, 4].astype(np.intp)]
-        corners = meshes.triangles[hits[:, 5].astype(np.intp)].astype(np.intp)
-        vertex = meshes.vertices.reshape(-1, 2, 4)
-        weights = np.stack([1 - u - v, u, v], axis=1)[..., None]
-        normal = (vertex[corners, 1, :3] * weights).sum(axis=1)
-        normal_matrix = np.transpose(records["normalMatrix"], (0, 2, 1))[:, :3, :3]
-        normal = np.einsum("nij,nj->ni", normal_matrix.astype(np.float64), normal)
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30)
-        direction = rays[:, 4:7].astype(np.float64)
-        point = rays[:, 0:3] + t[:, None] * direction
-        facing = np.where((normal * direction).sum(axis=1, keepdims=True) > 0, -normal, normal)
-        reflected = direction - 2 * (direction * facing).sum(axis=1, keepdims=True) * facing
-        step = REFLECTION_STEP * np.maximum(1.0, np.linalg.norm(point, axis=1, keepdims=True))
-        out = np.zeros((len(rays), 12), np.float32)
-        out[:, 0:3] = point + step * facing
-        out[:, 3], out[:, 7] = 0.0, 3.4e38
-        out[:, 4:7] = reflected
-        width = rays[:, 8] + rays[:, 9] * t
-        out[:, 8] = width
-        out[:, 9] = rays[:, 9] / np.linalg.norm(direction, axis=1) * np.linalg.norm(
-            reflected, axis=1)
-        return out
+
+def traceable_problems(actors: Iterable[RenderActor]) -> list[Diagnostic]:
+    """What the trace target refuses in the shaders the visible actors draw, each at its
+    line (derivatives, discard, gl_FragCoord): asked before a frame is traced."""
+    shaders = {id(a.material.shader): a.material.shader for a in actors if a.visible}
+    return [d for shader in shaders.values() for d in TRACE.check(shader)]

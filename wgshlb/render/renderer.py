@@ -1,22 +1,23 @@
 """The wgpu backend: executes a FramePlan (wgshlb.render.plan) into a FrameTarget, Ds's
-begin, actors and end phases, each actor drawn with its own material's shader and
-nothing drawn, bound or uploaded that the frame does not need.
-
-`render` is the offscreen path: plan, execute into the renderer's own target, read back.
-An editor calls `prepare` and `execute` with its own target (a view it shows through
-wgpu.utils.imgui) and `read_back` only when it wants the pixels.
-"""
+begin, actors and end phases, each actor drawn with its own material's shader (or its
+last good version, or the fallback: render/programs.py) and nothing drawn, bound or
+uploaded that the frame does not need. `render` plans, draws offscreen and reads back;
+an editor calls `prepare`, `execute` into its own target and `read_back` (README,
+"The renderer")."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Protocol
 
 import numpy as np
 import wgpu
 
 from wgshlb.diagnostics import Diagnostic, DiagnosticError
+from wgshlb.glsl.assemble import assemble_fragment
 from wgshlb.glsl.bindings import (
     ACTORS_BINDING,
     ACTORS_GROUP,
@@ -25,6 +26,7 @@ from wgshlb.glsl.bindings import (
     LIGHTS_BINDING,
     MATERIAL_GROUP,
 )
+from wgshlb.glsl.pipeline_state import create_material_pipeline, vertex_module
 from wgshlb.glsl.proven import ProvenShaders
 from wgshlb.gpu.device import request_device
 from wgshlb.material import CHANGES, Material
@@ -158,6 +160,32 @@ def frame_bytes(source: FrameSource, width: int, height: int, msaa: int = 1) -> 
     return width * height * (msaa * source.sample_bytes + _PIXEL_BYTES)
 
 
+class FragmentPipelines:
+    """What the rasterizer makes of a program (Program.gpu): its shader module, and a
+    pipeline per (color format, sample count) over the pipeline layout for its count of
+    material textures."""
+
+    def __init__(self, device: wgpu.GPUDevice,
+                 layout: Callable[[int], wgpu.GPUPipelineLayout]) -> None:
+        self.device = device
+        self._layout = layout
+        self._vertex = vertex_module(device)
+
+    def __call__(self, program: Program, color_format: str, sample_count: int,
+                 stats: FrameStats) -> wgpu.GPURenderPipeline:
+        gpu = program.gpu
+        pipeline = gpu.variants.get((color_format, sample_count))
+        if pipeline is None:
+            if gpu.module is None:
+                gpu.module = self.device.create_shader_module(code=program.glsl,
+                                                              label="material_frag")
+            pipeline = gpu.variants[(color_format, sample_count)] = create_material_pipeline(
+                self.device, self._vertex, gpu.module, color_format, sample_count,
+                self._layout(program.textures))
+            stats.pipelines_compiled += 1
+        return pipeline
+
+
 def adapter_size_problem(device: wgpu.GPUDevice, width: int, height: int) -> str | None:
     """A frame's image over the largest texture the wgpu adapter makes, else None."""
     largest = device.limits["max-texture-dimension-2d"]
@@ -205,9 +233,10 @@ class Renderer:
         # The material group's layout, and so the pipeline layout, per count of textures.
         self._material_layout = MaterialLayouts(self.device)
         self._pipeline_layouts: dict[int, wgpu.GPUPipelineLayout] = {}
-        self._programs = Programs(self.device, self._pipeline_layout, isolate=isolate,
-                                  background=background, compiler=compiler,
-                                  batched=self.batched, proven=proven)
+        self._programs = Programs(partial(assemble_fragment, batched=self.batched),
+                                  isolate=isolate, background=background, compiler=compiler,
+                                  proven=proven)
+        self._pipelines = FragmentPipelines(self.device, self._pipeline_layout)
         self._states = self._programs.states
         self._textures = TextureCache(self.device)
         self._materials = MaterialCache(self.device, self._material_layout, self._textures)
@@ -340,8 +369,7 @@ class Renderer:
     def pipeline_for(self, material: Material, color_format: str, sample_count: int,
                      stats: FrameStats) -> wgpu.GPURenderPipeline:
         """The pipeline `material` is drawn with now into targets of this format."""
-        return self._programs.pipeline(self._choose(material)[0], color_format, sample_count,
-                                       stats)
+        return self._pipelines(self._choose(material)[0], color_format, sample_count, stats)
 
     def material_binding(self, material: Material, stats: FrameStats) -> GpuMaterial:
         """The material's buffer and bind group, written only when its values changed."""
@@ -477,13 +505,13 @@ class Renderer:
         unready: set[Program] = set()
         fallback = self._programs.fallback
         materials = self._materials.entries
-        variant = (target.format, target.sample_count)  # the key of Program.pipelines
+        variant = (target.format, target.sample_count)  # a key of FragmentPipelines
         for run in plan.runs:
             material = run.material
             if material is not current_material:
                 current_material = material
                 program, state = self._choose(material)
-                pipeline = program.pipelines.get(variant) or self._programs.pipeline(
+                pipeline = program.gpu.variants.get(variant) or self._pipelines(
                     program, target.format, target.sample_count, stats)
                 if self.batched and program is not fallback:
                     group = self._arrays.bind_group(material, stats)
