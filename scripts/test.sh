@@ -12,5 +12,7 @@ echo "== ruff"
 ruff check wgshlb tests scripts
 echo "== lint-imports"
 lint-imports
+echo "== structure (import cycles counting every import, class and function sizes)"
+python scripts/check_structure.py
 echo "== pytest"
 python -m pytest -q -rs -p no:cacheprovider "$@"
