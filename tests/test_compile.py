@@ -45,8 +45,11 @@ GLSL_ERRORS = [
      5, 13, "unknown variable 'undefinedThing'"),
     ("color MainShader() {\n  float x = 1.0\n  return vec4(x);\n}",
      6, 3, "unexpected 'return', expected ',' or ';'"),
-    ("float helper() {\n  return 1;\n}\ncolor MainShader() { return vec4(helper()); }",
-     4, 7, "does not match the return type of 'helper'"),
+    # An int the checker cannot type (its own refusals are in test_one_verdict.py): naga's
+    # mismatch, which names the function, is put at the return.
+    ("float helper() {\n  return lights.count;\n}\n"
+     "color MainShader() { return vec4(helper()); }",
+     5, 3, "does not match the return type of 'helper'"),
     ("color MainShader() {\n  return vec4(clamp(1.0), 1.0, 1.0, 1.0);\n}",
      5, 15, "no function 'clamp' takes these arguments"),
     ("color MainShader() {\n  material.level = 2.0;\n  return vec4(1.0);\n}",

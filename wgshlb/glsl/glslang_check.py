@@ -1,5 +1,6 @@
 """Compiling an assembled shader with glslang, the Khronos reference compiler, for targets
-wgpu cannot run (gl): its errors are put at the user's lines through the source map."""
+wgpu cannot run (gl): its errors, and those of an OpenGL driver's compile log, are put at
+the user's lines through the source map."""
 
 from __future__ import annotations
 
@@ -16,6 +17,10 @@ TIMEOUT_SECONDS = 60  # glslang has no known hang; a stuck one must not stop `ch
 
 _ERROR = re.compile(r"^ERROR: \d+:(?P<line>\d+): '(?P<token>[^']*)' : (?P<message>.*?)\s*$",
                     re.M)
+# Mesa's log: `0:105(9): error: `Diffuse' undeclared`. Its column is not the character's
+# (it counts from the statement), so the name quoted in the message places the error.
+_DRIVER_ERROR = re.compile(r"^\d+:(?P<line>\d+)\(\d+\): error: (?P<message>.*?)\s*$", re.M)
+_DRIVER_QUOTED = re.compile(r"`(\w+)'")
 
 
 class GlslangUnavailable(RuntimeError):
@@ -23,13 +28,15 @@ class GlslangUnavailable(RuntimeError):
 
 
 def _byte_offset(glsl: str, line: int, token: str) -> int:
-    """The UTF-8 byte offset of `token` on 1-based `line` of `glsl` (the line's start when
-    the token is not there)."""
+    """The UTF-8 byte offset of `token` on 1-based `line` of `glsl` (the line's first
+    character past its indentation when the token is not there)."""
     lines = glsl.split("\n")
     line = min(max(line, 1), len(lines))
     start = sum(len(text) + 1 for text in lines[: line - 1])
     found = re.search(rf"(?<!\w){re.escape(token)}(?!\w)", lines[line - 1]) if token else None
     offset = start + (found.start() if found else 0)
+    if not found:  # the line's first character, past its indentation
+        offset += len(lines[line - 1]) - len(lines[line - 1].lstrip())
     return len(glsl[:offset].encode("utf-8"))
 
 
@@ -57,3 +64,18 @@ def glslang_diagnostics(assembled: AssembledShader, stage: str = "frag") -> list
     output = (result.stdout + result.stderr).strip().splitlines()
     return diagnostics or [at(assembled.shader.source, assembled.shader.offset,
                               f"glslang refuses the shader: {output[-1] if output else '?'}")]
+
+
+def driver_diagnostics(assembled: AssembledShader, log: str) -> list[Diagnostic]:
+    """Diagnostics at the user's lines for the errors of an OpenGL driver's compile log of
+    `assembled` (Mesa's format); empty when the log has none it can place. One a line:
+    the first, as the others follow from it (`operands ... must be numeric`)."""
+    diagnostics: dict[int, Diagnostic] = {}
+    for match in _DRIVER_ERROR.finditer(log):
+        line, message = int(match["line"]), match["message"]
+        quoted = _DRIVER_QUOTED.search(message)
+        token = quoted[1] if quoted else ""
+        text = _DRIVER_QUOTED.sub(r"'\1'", message)
+        diagnostics.setdefault(line, assembled.locate(
+            _byte_offset(assembled.glsl, line, token), f"{text} (the OpenGL driver)"))
+    return list(diagnostics.values())

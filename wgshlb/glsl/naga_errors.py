@@ -8,6 +8,7 @@ from functools import cache
 from wgshlb.diagnostics import Diagnostic, at
 from wgshlb.glsl.assemble import AssembledShader
 from wgshlb.glsl.targets import VULKAN
+from wgshlb.language.method_code import shader_reads
 from wgshlb.language.model import Shader
 
 _PARSE_ERROR = re.compile(
@@ -23,8 +24,9 @@ _TOKEN_WORDS = {
     "Identifier": "a name", "TypeName": "a type", "Return": "'return'",
 }
 
+_RETURN_MISMATCH = "does not match the declared return type"
 _VALIDATION_MESSAGES = (
-    ("does not match the declared return type",
+    (_RETURN_MISMATCH,
      "a return value does not match the return type of '{name}' (GLSL does not convert "
      "int to float in a return, and every path must return a value)"),
     ("doesn't match the type stored in",
@@ -65,6 +67,16 @@ def _parse_message(kind: str, spanned: str) -> str:
     return kind
 
 
+def _untyped_return(shader: Shader, function_name: str) -> int | None:
+    """The offset of the first `return` of a function whose value the checker could not
+    type (those it typed fit, or it would have refused them): where naga's return type
+    mismatch, which names only the function, is."""
+    for function, code in shader_reads(shader):
+        if function.name == function_name:
+            return next((r.offset for r in code.returns if r.type is None), None)
+    return None
+
+
 def translate(assembled: AssembledShader, error_text: str) -> list[Diagnostic]:
     """Diagnostics at the user's lines for a naga GPUValidationError's text."""
     glsl_bytes = assembled.glsl.encode("utf-8")
@@ -82,6 +94,10 @@ def translate(assembled: AssembledShader, error_text: str) -> list[Diagnostic]:
         name = invalid["name"]
         message = next((m.format(name=name) for key, m in _VALIDATION_MESSAGES
                         if key in error_text), f"'{name}' is invalid: {reason}")
+        if _RETURN_MISMATCH in error_text:
+            returned = _untyped_return(assembled.shader, name)
+            if returned is not None:
+                return [at(assembled.shader.source, returned, message)]
         return [assembled.function_diagnostic(name, message)]
     summary = reason or error_text.strip().splitlines()[-1].strip()
     return [at(assembled.shader.source, assembled.shader.offset, f"shader is invalid: {summary}")]

@@ -6,6 +6,7 @@ import re
 
 from wgshlb.diagnostics import Diagnostic, SourceFile, at
 from wgshlb.language.expressions import EvaluationError, Value, evaluate
+from wgshlb.language.method_code import Return, function_reads, signature_type
 from wgshlb.language.model import (
     Bound,
     Expr,
@@ -445,6 +446,10 @@ class _ShaderChecker:
         for function in self.decl.functions:
             self.check_function(function, seen)
             self.check_texture_uses(function)
+        read_types = {name: t.glsl for name, t in self.types.items()}
+        read_types.update((name, t.name) for name, t in self.texture_types.items())
+        self.diagnostics += method_code_problems(self.source, tuple(self.decl.functions),
+                                                 read_types)
         self.check_main_shader()
         if self.diagnostics:
             return None
@@ -454,6 +459,41 @@ class _ShaderChecker:
             tuple((name, self.graph[name]) for name in order if name in self.types),
             textures,
         )
+
+
+def _return_problem(function: Function, returned: Return) -> str | None:
+    """Why a return's value does not fit its function's return type (None: it fits, or
+    its type cannot be told; the compiler decides then)."""
+    expected, declared = signature_type(function.return_type), function.return_type
+    if expected != declared:
+        declared += f" ({expected})"
+    if returned.type is None or returned.type == expected:
+        return None
+    if returned.type == "void":
+        return f"this return has no value, but '{function.name}' returns {declared}"
+    if expected == "void":
+        return f"this return gives a {returned.type}, but '{function.name}' returns void"
+    why = ("GLSL does not convert int to float in a return; "
+           if returned.type in ("int", "uint") and expected == "float" else "")
+    return (f"the value returned is {returned.type}, but '{function.name}' returns "
+            f"{declared}: {why}convert it, as {expected}(...) does")
+
+
+def method_code_problems(source: SourceFile, functions: tuple[Function, ...],
+                         properties: dict[str, str]) -> list[Diagnostic]:
+    """Method code's errors every backend would otherwise see differently: a property read
+    without `material.` (naga's per-material module resolves a block member globally and
+    draws it, the batched array and GL do not: so it is an error everywhere), and a
+    return whose value's type differs from the function's."""
+    problems = []
+    for function, code in function_reads(source, functions, properties):
+        problems += [at(source, use.offset, f"'{use.text}' is a property: read it as "
+                                            f"material.{use.text}") for use in code.bare_uses]
+        for returned in code.returns:
+            problem = _return_problem(function, returned)
+            if problem:
+                problems.append(at(source, returned.offset, problem))
+    return problems
 
 
 def check_shader(source: SourceFile, decl: ShaderDecl, rules: LanguageRules = NO_TARGET,

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from wgshlb.diagnostics import DiagnosticError
 from wgshlb.glsl.assemble import assemble_fragment
 from wgshlb.glsl.bindings import (
     VERTEX_ATTRIBUTES,
@@ -22,6 +23,7 @@ from wgshlb.glsl.bindings import (
     flattened_binding,
     texture_unit,
 )
+from wgshlb.glsl.glslang_check import driver_diagnostics
 from wgshlb.glsl.targets import GL, GL_SHARED, Target
 from wgshlb.gpu.gl import DriverUniform, block_uniforms, gl_context, gl_functions
 from wgshlb.layout.block import member_view
@@ -160,9 +162,17 @@ class GlRenderer:
         gpu = program.gpu
         if gpu.module is None:
             try:
-                linked = self.context.program(vertex_shader=self._vertex,
-                                              fragment_shader=program.glsl)
+                with self._programs.compile_clock():
+                    linked = self.context.program(vertex_shader=self._vertex,
+                                                  fragment_shader=program.glsl)
             except Exception as error:  # moderngl's compile or link error, with the log
+                # The material's stage's errors at the user's lines, as naga's; the rest
+                # (a link error, the shared vertex stage) as the driver words them.
+                _, _, fragment_log = str(error).partition("fragment_shader")
+                located = driver_diagnostics(
+                    assemble_fragment(material.shader, GL_TARGETS[self.gl_layout]), fragment_log)
+                if located:
+                    raise DiagnosticError(located) from None
                 raise GlBackendError(f"the GL driver refused shader "
                                      f"'{material.shader.name}': {error}") from None
             size, uniforms = block_uniforms(linked.glo, _BLOCK)
@@ -310,10 +320,11 @@ class GlRenderer:
         return self._planner.plan(scene, actors, width, height)
 
     def render(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
-               msaa: int = 1) -> RenderedFrame:
+               msaa: int = 1, coverage: bool = False) -> RenderedFrame:
         if msaa != 1:
             raise ValueError("the GL backend renders without MSAA (--msaa 1)")
         start = time.perf_counter()
+        compiled = self._programs.compile_clock.seconds
         plan = self.prepare(scene, actors, width, height)
         stats = plan.stats
         context = gl_context()  # current again: a wgpu device may have been made since
@@ -350,5 +361,11 @@ class GlRenderer:
         image = np.frombuffer(data, np.float32).reshape(height, width, 4)[::-1].copy()
         actors_buffer.release()
         times = FrameTimes(update=planned - start, encode=encoded - planned,
-                           gpu_readback=time.perf_counter() - encoded)
-        return RenderedFrame(image, stats, times)
+                           gpu_readback=time.perf_counter() - encoded,
+                           compile=self._programs.compile_clock.seconds - compiled)
+        covered = None
+        if coverage:  # drawn where the depth moved off its clear value (0, reversed Z)
+            depth = np.frombuffer(target.read(components=1, attachment=-1, dtype="f4"),
+                                  np.float32).reshape(height, width)[::-1]
+            covered = np.where(depth > 0, 1.0, plan.background[3]).astype(np.float32)
+        return RenderedFrame(image, stats, times, covered)
