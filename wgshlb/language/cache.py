@@ -23,7 +23,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from wgshlb import __version__, files
+from wgshlb import files
 from wgshlb.diagnostics import Diagnostic, SourceFile
 from wgshlb.language.library import FileResult, check_file
 from wgshlb.language.model import (
@@ -43,6 +43,7 @@ from wgshlb.language.model import (
 )
 from wgshlb.language.rules import NO_TARGET, LanguageRules
 from wgshlb.language.types import PropertyType, TextureType, ValueType
+from wgshlb.version import __version__
 
 _PACKAGE = Path(__file__).resolve().parent.parent
 _FRONT_END = ("diagnostics.py", "language/*.py", "language/*.lark", "language/*.txt")

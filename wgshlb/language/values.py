@@ -10,7 +10,10 @@ The rule, per scalar kind of the property's type:
 The shape: the type's own shape (array length, columns, rows; see `PropertyType.shape`),
 or all its components in a flat list (column-major for matrices); a single number fills a
 vector or a matrix's diagonal, as GLSL constructors do; a color (or each color of an
-array) given 3 components gets alpha 1.
+array) given 3 components gets alpha 1. Nested lists, tuples, numpy arrays (read as the
+nested lists they print as: a matrix's first index is its column, as `Material[NAME]`
+returns it) and pyglm vectors, matrices and arrays (read by their columns, glm being
+column-major like GLSL) are all shapes of the same components.
 """
 
 from __future__ import annotations
@@ -38,8 +41,24 @@ def _describe(value: object) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def _glm_lists(value: object) -> list | None:
+    """A pyglm vector, matrix or array as nested lists (a matrix as its columns, glm's own
+    order: `np.asarray` of it is the transpose, row first); None for anything else. Told
+    by the type's module, so that pyglm is not imported for values that are not its."""
+    kind = type(value)
+    if kind.__module__ != "glm":
+        return None
+    if kind.__name__ in ("quat", "dquat"):
+        raise ValueRuleError(f"a quaternion is not a vector or matrix, got {_describe(value)}")
+    return value.to_list()  # type: ignore[attr-defined]
+
+
 def _leaves(value: object, depth: int = 0) -> tuple[tuple[int, ...], list[object]]:
-    """(shape, scalars in row-major order) of a number, nested list or numpy array."""
+    """(shape, scalars in row-major order) of a number, nested list, numpy array or pyglm
+    value."""
+    glm_lists = _glm_lists(value)
+    if glm_lists is not None:
+        return _leaves(glm_lists, depth)
     if isinstance(value, np.ndarray):
         if value.dtype.kind not in "biuf":
             raise ValueRuleError(f"expected numbers, got an array of {value.dtype}")

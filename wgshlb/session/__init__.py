@@ -1,6 +1,7 @@
-"""The Session package: the live state of a scene an editor or the command line edits
-(session.py, over live.py), its undo history (history.py, records.py) and shader hot reload
-(reload.py); see the README, "The Session"."""
+"""The Session package: the live state of a scene an editor, the command line or a script
+edits (session.py, over rendering.py, which draws it, over live.py), its undo history
+(history.py, records.py) and shader hot reload (reload.py); see the README, "The
+Session"."""
 
 from wgshlb.session.live import ActorRef, NoSuchIndex, SessionError
 from wgshlb.session.reload import ReloadResult

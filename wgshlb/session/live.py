@@ -113,8 +113,7 @@ class LiveScene:
         try:
             shader = self.library.shaders[name]
         except KeyError:
-            known = ", ".join(sorted(self.library.shaders)) or "none"
-            raise KeyError(f"unknown shader '{name}' (the library has: {known})") from None
+            raise KeyError(self.library.unknown_shader(name)) from None
         with self.loading():
             problems = default_problems(shader, self.root)
         if problems:
@@ -164,6 +163,12 @@ class LiveScene:
             raise MaterialValueError(name, f"a scene's texture is an image file; "
                                            f"{texture.image.source} has none to save")
         return texture
+
+    def _scene_values(self, material: Material,
+                      values: Mapping[str, object]) -> dict[str, object]:
+        """Values as a scene file gives them: its textures taken as `_scene_texture` does."""
+        return {name: self._scene_texture(material, name, value) if name in material.textures
+                else value for name, value in values.items()}
 
     def _spec_values(self, material: Material, previous: Mapping[str, object],
                      changed: Iterable[str] | None = None, written: Iterable[str] = ()) -> dict:

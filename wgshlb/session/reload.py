@@ -16,6 +16,7 @@ from wgshlb.language.library import (
     Library,
     defined_at,
     duplicate_names,
+    is_shipped,
     read_source,
 )
 from wgshlb.language.model import Shader
@@ -60,8 +61,9 @@ def checked_file(path: Path, target: str, library: Library, checker: FileChecker
     if isinstance(source, Diagnostic):
         return None, [source]
     checked = checker.check_file(source, SCENE_RULES)
-    others = {name: defined_at(shader.source, shader.offset)
-              for name, shader in library.shaders.items() if not of_file(shader, target)}
+    others = {name: defined_at(shader.source, shader.offset)  # a shipped one is overridden
+              for name, shader in library.shaders.items()
+              if not of_file(shader, target) and not is_shipped(shader.source.path)}
     diagnostics = [*checked.diagnostics, *duplicate_names(source, checked.declared, others)]
     for shader in checked.shaders:
         diagnostics += default_problems(shader, root)

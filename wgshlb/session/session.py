@@ -1,6 +1,6 @@
-"""The Session: the live state of one scene that an editor or the command line edits,
-with undo, hot reload and save; no user interface. Its rules are in the README ("The
-Session") and in each edit's docstring."""
+"""The Session: the live state of one scene that an editor, the command line or a script
+edits, with undo, hot reload, save and render (rendering.py); no user interface. Its
+rules are in the README ("The Session") and in each edit's docstring."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from wgshlb.scene.model import Actor, Camera, Light, MaterialSpec
 from wgshlb.scene.rebase import Rebase, rebased_mesh, rebased_scene, rebased_textures, rebaser
 from wgshlb.scene.scene_file import Report, load_scene, read_camera, read_light, save_scene
 from wgshlb.session.history import History, same
-from wgshlb.session.live import ActorRef, LiveScene, SessionError
+from wgshlb.session.live import ActorRef, SessionError
 from wgshlb.session.records import (
     ActorRecord,
     MaterialRecord,
@@ -42,6 +42,7 @@ from wgshlb.session.reload import (
     of_file,
     replace_shaders,
 )
+from wgshlb.session.rendering import RenderingScene
 
 Vec3 = tuple[float, float, float]
 _Read = TypeVar("_Read")
@@ -93,11 +94,12 @@ def _check_actor_name(name: object, actors: Iterable[RenderActor]) -> None:
         raise SessionError(f"there is already an actor named '{name}'")
 
 
-class Session(LiveScene):
+class Session(RenderingScene):
     """The live state of one scene, and every change to it: edits (each an undo step, or
-    one step per `edit` group), hot reload of a shader file, save. A refused edit raises
-    and changes nothing: a KeyError for an unknown name, a MaterialValueError
-    (MaterialValuesError for `add_material`) for a value a property does not take, a
+    one step per `edit` group), hot reload of a shader file, save; `render` draws it (a
+    context manager: `close` releases the renderers). A refused edit raises and changes
+    nothing: a KeyError for an unknown name, a MaterialValueError (MaterialValuesError
+    for `set_values` and `add_material`) for a value a property does not take, a
     SessionError for any other refusal. Undo and redo put back the same objects."""
 
     def __init__(self, built: BuiltScene, path: Path, cache: ParseCache | None = None,
@@ -183,8 +185,6 @@ class Session(LiveScene):
 
         self.history.touch(("lights",), lambda: tuple(self.scene.lights), apply)
 
-    # --- looking things up ---
-
     # --- material edits ---
 
     def set_value(self, material: str, name: str, value: object) -> dict[str, np.ndarray]:
@@ -199,6 +199,17 @@ class Session(LiveScene):
             clamped = target.set(name, value)
             self._write_spec(target, changed={name, *clamped}, written={name})
         return clamped
+
+    def set_values(self, material: str, values: Mapping[str, object]) -> None:
+        """Write several values, checked as a whole as a scene file's are (Material.update:
+        in any order, nothing clamped; MaterialValuesError names every problem and
+        nothing is written); one undo step."""
+        target = self.material(material)
+        given = self._scene_values(target, values)
+        with self.edit(f"set {material}.{', '.join(values)}"):
+            self._touch_material(target)
+            target.update(given)
+            self._write_spec(target, changed=set(values), written=set(values))
 
     def set_shader(self, material: str, shader: str) -> ShaderSwitch:
         """Switch a material to another shader of the library (Material.switch_shader:
@@ -218,8 +229,7 @@ class Session(LiveScene):
         _check_material_name(name, self.materials)
         material = Material(self._shader(shader), self.root)
         if values:
-            material.update({k: self._scene_texture(material, k, v) if k in material.textures
-                             else v for k, v in values.items()})
+            material.update(self._scene_values(material, values))
         self._specs[material] = MaterialSpec(shader)
         self._write_spec(material, written=set(values or ()))
         with self.edit(f"add material {name}"):
@@ -383,8 +393,6 @@ class Session(LiveScene):
         with self.edit(f"remove light {index}"):
             self._touch_lights()
             del self.scene.lights[index]
-
-    # --- the scene model's values ---
 
     # --- reloading shader files ---
 
