@@ -32,6 +32,7 @@ from wgshlb.language.cache import (
     entry_bytes,
     entry_header,
 )
+from wgshlb.language.library import SHIPPED_SHADERS as SHIPPED
 from wgshlb.language.library import FileResult, check_file, load_library
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -350,8 +351,8 @@ def test_a_planted_pickle_does_not_run(tmp_path: Path) -> None:
     folder, marker = tmp_path / "cache", tmp_path / "marker"
     cache = ParseCache(folder)
     entries = []
-    for path in sorted((ROOT / "assets/shaders").glob("*.shlb")):  # as `wgshlb check` reads
-        key = cache.key(SourceFile(f"assets/shaders/{path.name}", path.read_text()),
+    for path in sorted(SHIPPED.glob("*.shlb")):  # as `wgshlb check` reads (no paths given)
+        key = cache.key(SourceFile(str(path), path.read_text()),
                         VULKAN.language_rules)
         entry = cache.entry_path(key)
         entry.parent.mkdir(parents=True, exist_ok=True)

@@ -216,7 +216,8 @@ def test_random_bytes_give_diagnostics_not_exceptions(data: bytes) -> None:
 
 # --- the real command line ---
 
-STDERR_LINE = "^{path}:(\\d+):(\\d+): error: "
+# An error, or a note (a shader named as a shipped one overrides it: `check` says so).
+STDERR_LINE = "^{path}:(\\d+):(\\d+): (error|note): "
 
 
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])

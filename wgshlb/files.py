@@ -28,6 +28,10 @@ OBJ_LIMIT = 512 * MIB  # one Wavefront OBJ mesh
 IMAGE_LIMIT = 256 * MIB  # one texture image file (PNG, JPEG, ...)
 SCAN_LIMIT = 10_000  # folder entries visited when scanning a folder for .shlb files
 
+# What the package installs beside its code: the shipped shaders and their images.
+PACKAGE_DATA = Path(__file__).resolve().parent / "assets"
+SHIPPED_SHADERS = PACKAGE_DATA / "shaders"
+
 SHLB_SUFFIX = ".shlb"
 OBJ_SUFFIX = ".obj"
 

@@ -14,17 +14,18 @@ from wgshlb.glsl.compile import IsolatedCompiler
 from wgshlb.glsl.glslang_check import GlslangUnavailable, glslang_diagnostics
 from wgshlb.glsl.targets import Target
 from wgshlb.language.cache import default_cache
-from wgshlb.language.library import load_library
+from wgshlb.language.library import SHIPPED_SHADERS, load_library, shipped_beneath
 from wgshlb.language.model import Shader
 from wgshlb.texture.texture import default_problems
 
-DEFAULT_SHADERS = Path("assets/shaders")
+DEFAULT_SHADERS = SHIPPED_SHADERS
 
 
 def register(commands: options.Commands) -> None:
     check = commands.add_parser("check", help="parse, lay out and compile shaders")
     check.add_argument("paths", nargs="*", type=Path,
-                       help=f".shlb files or folders (default: {DEFAULT_SHADERS})")
+                       help=".shlb files or folders (default: the shipped shaders, "
+                       f"{DEFAULT_SHADERS})")
     options.add_target_option(check)
     check.set_defaults(run=run)
 
@@ -57,16 +58,22 @@ def run(args: argparse.Namespace) -> int:
     checked_for = options.target(args)
     cache = default_cache()
     library = load_library(args.paths or [DEFAULT_SHADERS], cache, checked_for.language_rules)
+    shipped_beneath(library, cache, checked_for.language_rules)  # notes: what overrides them
     diagnostics = list(library.diagnostics)
     for shader in library.shaders.values():  # the default images: readable, not too large
         diagnostics += default_problems(shader)
     stages = assembled(list(library.shaders.values()), checked_for, diagnostics)
     try:
-        diagnostics += _compiled(stages, checked_for.validator)
+        compiled = _compiled(stages, checked_for.validator)
     except GlslangUnavailable as error:
         print(f"wgshlb: {error}", file=sys.stderr)
         return 1
-    options.print_diagnostics(diagnostics)
+    options.print_diagnostics(library.notes + diagnostics)
+    if diagnostics:  # the compiler would stop at the first, or repeat them in its words
+        print(f"note: the compiler ({checked_for.validator}) was not run on the shaders with "
+              "the errors above: fix them first", file=sys.stderr)
+    options.print_diagnostics(compiled)
+    diagnostics += compiled
     errors = len(diagnostics)
     print(f"checked {len(library.files)} file(s), {len(library.shaders)} shader(s): "
           f"{errors} error(s)")

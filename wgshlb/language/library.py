@@ -1,13 +1,13 @@
 """Loading .shlb files and folders into a library of checked shaders: reading a file,
 checking it (through a checker passed in, such as language/cache.py's ParseCache, or
 none), and the one rule that shader names are unique across a library (README,
-"Architecture")."""
+"Architecture"); the shipped shaders (package data) under every scene's."""
 
 from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -18,12 +18,28 @@ from wgshlb.language.parser import parse
 from wgshlb.language.rules import NO_TARGET, LanguageRules
 from wgshlb.language.semantics import check_shader
 
+# The shaders installed with the package, always available under their names.
+SHIPPED_SHADERS = files.SHIPPED_SHADERS
+
 
 @dataclass
 class Library:
     shaders: dict[str, Shader] = field(default_factory=dict)
     diagnostics: list[Diagnostic] = field(default_factory=list)
     files: list[str] = field(default_factory=list)
+    # Where its shaders were looked for, as given: what an unknown name's message lists.
+    searched: list[str] = field(default_factory=list)
+    # Shader name -> the file and offset where the library first declares it (valid or not).
+    declared: dict[str, tuple[SourceFile, int]] = field(default_factory=dict)
+    # Notes, not errors: each shipped shader a file of the library overrides.
+    notes: list[Diagnostic] = field(default_factory=list)
+
+    def unknown_shader(self, name: str) -> str:
+        """The message for a shader name the library does not hold: what it searched and
+        what it has."""
+        known = ", ".join(sorted(self.shaders)) or "none"
+        return (f"unknown shader '{name}' (searched {' and '.join(self.searched) or 'nothing'}; "
+                f"found: {known})")
 
 
 def read_source(path: Path) -> SourceFile | Diagnostic:
@@ -153,7 +169,8 @@ def load_library(paths: list[Path], cache: FileChecker | None = None,
     """
     checker = UNCACHED if cache is None else cache
     found, diagnostics = shlb_files(paths)
-    library = Library(diagnostics=diagnostics, files=[str(f) for f in found])
+    library = Library(diagnostics=diagnostics, files=[str(f) for f in found],
+                      searched=[str(p) for p in paths])
     declared: dict[str, str] = {}  # shader name -> where it was first declared
     for path in found:
         source = read_source(path)
@@ -164,7 +181,36 @@ def load_library(paths: list[Path], cache: FileChecker | None = None,
         library.diagnostics += result.diagnostics
         library.diagnostics += duplicate_names(source, result.declared, declared)
         duplicates = {name for name, _ in result.declared if name in declared}
-        declared.update((name, defined_at(source, offset))
-                        for name, offset in result.declared if name not in declared)
+        for name, offset in result.declared:
+            if name not in declared:
+                declared[name] = defined_at(source, offset)
+                library.declared[name] = (source, offset)
         library.shaders.update((s.name, s) for s in result.shaders if s.name not in duplicates)
     return library
+
+
+def is_shipped(path: str | os.PathLike[str]) -> bool:
+    """Whether a file is one of the package's own (its shipped shaders and their images)."""
+    return Path(os.path.realpath(path)).is_relative_to(SHIPPED_SHADERS.parent)
+
+
+def shipped_beneath(library: Library, cache: FileChecker | None = None,
+                    rules: LanguageRules = NO_TARGET) -> list[Shader]:
+    """The shipped shaders to add beneath `library`: those whose names no file of the
+    library declares. A declaration that overrides a shipped shader gets a note in
+    `library.notes`; shipped files the library loaded itself (named, or through a
+    symlink) are its own already."""
+    own = {os.path.realpath(f) for f in library.files}
+    shipped_files, _ = shlb_files([SHIPPED_SHADERS])
+    shipped = load_library([f for f in shipped_files if os.path.realpath(f) not in own],
+                           cache, rules)
+    library.searched.append(f"the shipped shaders ({SHIPPED_SHADERS})")
+    beneath = []
+    for shader in shipped.shaders.values():
+        if shader.name in library.declared:
+            note = at(*library.declared[shader.name], f"{shader.name} overrides the shipped "
+                      f"{shader.name} ({shader.source.path})")
+            library.notes.append(replace(note, severity="note"))
+        else:
+            beneath.append(shader)
+    return beneath

@@ -72,4 +72,5 @@ class Scene:
     ambient: Vec4 = (0.2, 0.2, 0.2, 1.0)
     background: Vec4 = (0.0, 0.0, 0.0, 1.0)
     size: tuple[int, int] = (640, 480)
-    shaders: list[str] = field(default_factory=lambda: ["../shaders"])  # relative to the file
+    # .shlb files or folders relative to the file, over the shipped shaders (by name).
+    shaders: list[str] = field(default_factory=list)

@@ -24,6 +24,7 @@ import numpy as np
 
 from wgshlb import budget, files
 from wgshlb.diagnostics import Diagnostic, at
+from wgshlb.language.library import is_shipped
 from wgshlb.language.model import Shader, TextureProperty
 from wgshlb.texture.images import (
     Image,
@@ -177,7 +178,10 @@ def default_texture(shader: Shader, prop: TextureProperty, root: Path | None = N
     Raises TextureValueError when the file cannot be used."""
     if prop.file is None:
         return Texture(solid_image(prop.color))
-    return file_texture(prop.file, shader_folder(shader), root)
+    # A shipped shader's image is the package's own, not a path a scene names: --root
+    # does not confine it.
+    confined = None if is_shipped(shader.source.path) else root
+    return file_texture(prop.file, shader_folder(shader), confined)
 
 
 def default_problems(shader: Shader, root: Path | None = None) -> list[Diagnostic]:
