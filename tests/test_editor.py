@@ -171,7 +171,8 @@ class Driver:
         image = self.viewport()
         height, width = image.shape[:2]
         x = -1.3 if actor == "left box" else 1.3
-        camera = self.editor.session.scene.camera
+        # As the viewport frames it: fitted to the panel (issue 20).
+        camera = self.editor.viewport.camera(self.editor.session.scene)
         scale = height / camera.height
         column = int(width / 2 + (x - camera.position[0]) * scale)
         return image[height // 2, column, :3]
@@ -411,3 +412,4 @@ def test_edit_without_a_display_says_so(tmp_path: Path) -> None:
     result = edit(str(write_scene(tmp_path)), env=no_display(tmp_path), timeout=120)
     assert result.returncode == 1 and "Traceback" not in result.stderr
     assert "cannot open a window: no display" in result.stderr
+

@@ -195,8 +195,9 @@ def refused(path: Path, shown: str | None = None) -> str:
 
 def test_missing_file_names_the_path_as_shown(tmp_path: Path) -> None:
     message = refused(tmp_path / "brick.png", "textures/brick.png")
-    assert message == f"cannot read image textures/brick.png: {os.strerror(2)}"
-    assert refused(tmp_path / "brick.png").startswith(f"cannot read image {tmp_path}/brick.png:")
+    resolved = os.path.realpath(tmp_path / "brick.png")
+    assert message == f"cannot read image textures/brick.png ({resolved}): {os.strerror(2)}"
+    assert refused(tmp_path / "brick.png").startswith(f"cannot read image {tmp_path}/brick.png")
 
 
 def test_folder_text_empty_and_truncated(tmp_path: Path) -> None:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from wgshlb.render.frame_data import look_at
+from wgshlb.scene import meshes
 from wgshlb.scene.meshes import (
     BUILTIN_MESHES,
     DEFAULT_TESSELLATION,
@@ -624,26 +625,26 @@ def test_load_obj_uses_and_normalizes_file_normals() -> None:
     np.testing.assert_allclose(by_position[(0.0, 0.0, 1.0)], [0, 0, 1], atol=1e-6)
 
 
-def test_load_obj_computes_smooth_normals_without_file_normals() -> None:
+def test_load_obj_splits_computed_normals_at_creases() -> None:
+    # Issue 20: every two faces of this tetrahedron meet at over CREASE_DEGREES, so each
+    # corner gets its own face's normal (it was smoothed across them before).
     mesh = load_obj(DATA / "tetrahedron.obj")
     assert {tuple(p) for p in mesh.positions.tolist()} == TETRA
+    assert mesh.positions.shape == (12, 3)  # split: a vertex per face corner
     np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-6)
-    s = 1.0 / math.sqrt(3.0)
-    origin = mesh.positions.tolist().index([0.0, 0.0, 0.0])
-    np.testing.assert_allclose(mesh.normals[origin], [-s, -s, -s], atol=1e-6)
-    # smooth: each vertex normal leans toward every face around it
     faces = mesh.indices.reshape(-1, 3)
     face_normals = outward_face_normals(mesh)
-    for vertex in range(4):
-        around = face_normals[(faces == vertex).any(axis=1)]
-        assert (around @ mesh.normals[vertex].astype(np.float64) > 0).all()
+    for corner in range(3):
+        np.testing.assert_allclose(mesh.normals[faces[:, corner]], face_normals, atol=1e-6)
     # the file is wound outward, so the winding rule holds for the loaded mesh too
     assert signed_volume(mesh) == pytest.approx(1.0 / 6.0)
 
 
-def test_load_obj_smooth_normals_are_angle_weighted_like_trimesh() -> None:
+def test_load_obj_smooth_normals_are_angle_weighted_like_trimesh(
+        monkeypatch: pytest.MonkeyPatch) -> None:
     # Values from trimesh 5.2's Trimesh.vertex_normals for this tetrahedron (hard-coded:
-    # older trimesh needs scipy for that property).
+    # older trimesh needs scipy for that property); no crease, so smooth everywhere.
+    monkeypatch.setattr(meshes, "CREASE_DEGREES", 180.0)
     mesh = load_obj(DATA / "tetrahedron.obj")
     a, b = 0.92102448, -0.27542142
     s = -1.0 / math.sqrt(3.0)
@@ -653,6 +654,7 @@ def test_load_obj_smooth_normals_are_angle_weighted_like_trimesh() -> None:
         (0.0, 1.0, 0.0): [b, a, b],
         (0.0, 0.0, 1.0): [b, b, a],
     }
+    assert mesh.positions.shape == (4, 3)
     for position, normal in zip(mesh.positions.tolist(), mesh.normals, strict=True):
         np.testing.assert_allclose(normal, expected[tuple(position)], atol=1e-6)
 
@@ -675,7 +677,7 @@ def test_load_obj_bounding_sphere_and_types() -> None:
     assert mesh.radius == pytest.approx(math.sqrt(0.75))
     distance = np.linalg.norm(mesh.positions - mesh.center, axis=1)
     assert (distance <= mesh.radius + 1e-12).all()
-    assert mesh.vertices().shape == (4,)
+    assert mesh.vertices().shape == (12,)  # a vertex per corner: split at the creases
 
 
 def test_load_obj_merges_objects_and_accepts_str_paths(tmp_path: Path) -> None:

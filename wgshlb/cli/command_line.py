@@ -8,7 +8,7 @@ import os
 import sys
 from collections.abc import Callable
 
-from wgshlb import __version__, files
+from wgshlb import files
 from wgshlb.budget import BudgetError
 from wgshlb.cli import check, compare, edit, glsl, layout, render
 from wgshlb.cli.options import UsageError, print_diagnostics
@@ -19,6 +19,7 @@ from wgshlb.gpu.gl import GlUnavailable
 from wgshlb.interrupts import interrupted
 from wgshlb.render.gl_renderer import GlBackendError
 from wgshlb.render.raytracer import RayTracerError
+from wgshlb.version import __version__
 
 DESCRIPTION = "The `wgshlb` command line: check, layout, glsl, render, compare, edit."
 COMMANDS = (check, layout, glsl, render, compare, edit)  # in the order --help lists them

@@ -17,7 +17,8 @@ from wgshlb.layout.report import layout_json, layout_table
 def register(commands: options.Commands) -> None:
     layout = commands.add_parser("layout", help="print a shader's material block layout")
     options.add_shader_file(layout)
-    layout.add_argument("--rules", choices=RULES, default="std140")
+    # None until run has seen whether it was given (--compare takes none).
+    layout.add_argument("--rules", choices=RULES, help="the layout rules (default std140)")
     options.add_target_option(layout, "whose std140 declared types (glsl_type) to show")
     layout.add_argument("--json", action="store_true", help="machine-readable output")
     layout.add_argument("--compare", action="store_true",
@@ -29,6 +30,9 @@ def register(commands: options.Commands) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if options.given(args, "rules", "std140") and args.compare:
+        # The sources compared are each the block as its compiler lays it out.
+        options.refuse_unused("--rules", "with --compare")
     shown_for = options.target(args)
     shaders = options.file_shaders(args, shown_for)
     problems = [d for s in shaders for d in shown_for.check(s)]  # a block over its limit

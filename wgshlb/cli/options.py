@@ -7,23 +7,27 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
-from wgshlb.budget import DEFAULT_BUDGET, MIB, BudgetError, MemoryBudget
+from wgshlb.budget import DEFAULT_BUDGET, MIB, MemoryBudget
 from wgshlb.diagnostics import Diagnostic, DiagnosticError
 from wgshlb.glsl.targets import DEFAULT_TARGET, TARGETS, Target
 from wgshlb.language.cache import ParseCache
 from wgshlb.language.library import parse_source, read_source
 from wgshlb.language.model import Shader
+from wgshlb.material import MaterialValueError, MaterialValuesError
 from wgshlb.render.gl_renderer import GL_LAYOUTS
-from wgshlb.render.renderer import FrameSource, frame_bytes
+from wgshlb.render.renderer import FrameSource
 from wgshlb.session import Session
+from wgshlb.session.rendering import frame_problem
 
 # argparse's: one command's subparsers, each command adds its own.
 Commands = argparse._SubParsersAction
 
-TARGET_HELP = ("the GLSL target: vulkan (wgpu/naga, the default) or gl (OpenGL 4.5; "
-               "compiled by glslang)")
+TARGET_HELP = ("the GLSL target: vulkan (wgpu/naga, the default), gl (OpenGL 4.5; "
+               "compiled by glslang) or trace (the ray tracer's compute kernel, through naga)")
 GL_LAYOUT_HELP = ("std140 (default): the block declared std140 and filled at the driver's "
                   "offsets; shared: declared with GL's default layout but filled with std140 "
                   "bytes, the mistake a port makes")
@@ -91,8 +95,25 @@ def check_size(args: argparse.Namespace) -> None:
 
 
 def add_gl_layout_option(command: argparse.ArgumentParser) -> None:
-    command.add_argument("--gl-layout", choices=GL_LAYOUTS, default="std140",
-                         help=GL_LAYOUT_HELP)
+    # None until checked (`given`), then the default: a command may refuse it given.
+    command.add_argument("--gl-layout", choices=GL_LAYOUTS, help=GL_LAYOUT_HELP)
+
+
+def given(args: argparse.Namespace, name: str, default: object) -> bool:
+    """Whether the option `name` (declared with default None, or store_true) was given;
+    its value is `default` from here on when it was not."""
+    value = getattr(args, name)
+    if value is None:
+        setattr(args, name, default)
+    return value is not None and value is not False
+
+
+def refuse_unused(flag: str, where: str) -> None:
+    """A flag that would do nothing where it is given is refused, never ignored."""
+    raise UsageError(f"{flag} does nothing {where}")
+
+
+DEFAULT_GL_LAYOUT = "std140"
 
 
 def check_png(flag: str, path: Path, what: str) -> None:
@@ -152,17 +173,81 @@ def check_frame_size(args: argparse.Namespace, session: Session, source: FrameSo
     """Refuse, before drawing, a frame over the backend's limits (a usage error for --size,
     else at the scene's `size` key) or one whose buffers would pass the memory budget
     (Session.loading's, which then holds them)."""
-    msaa = getattr(args, "msaa", 1)
-    limit = source.size_problem(width, height, msaa)
+    limit = frame_problem(source, width, height, getattr(args, "msaa", 1), budget)
     if limit is None:
-        try:
-            budget.reserve(("frame", type(source).__name__),
-                           f"a frame of {width} x {height} (msaa {msaa})",
-                           frame_bytes(source, width, height, msaa))
-            return
-        except BudgetError as error:
-            limit = str(error)
+        return
     if args.size:
         raise UsageError(f"--size {width} {height}: {limit}")
     session.file.error(("size",), f"size: {width} x {height} is too large: {limit}")
     session.file.raise_errors()
+
+
+SET_EXAMPLE = "phong.Diffuse=[0.8,0.2,0.2,1]"
+
+
+@dataclass(frozen=True)
+class SetValue:
+    """One --set MATERIAL.PROPERTY=VALUE, its VALUE read as TOML."""
+
+    text: str
+    material: str
+    name: str
+    value: object
+
+
+def add_set_option(command: argparse.ArgumentParser) -> None:
+    command.add_argument("--set", type=_set_value, action="append", default=[], dest="sets",
+                         metavar="MATERIAL.PROPERTY=VALUE",
+                         help=f"a material's value for this run, VALUE in the scene file's "
+                              f"TOML syntax (e.g. {SET_EXAMPLE}); repeatable")
+
+
+def _set_value(text: str) -> SetValue:
+    """One --set, for argparse: a malformed one is a usage error before anything loads."""
+    target, equals, value_text = text.partition("=")
+    material, dot, name = (part.strip() for part in target.partition("."))
+    if not (equals and dot and material and name):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected MATERIAL.PROPERTY=VALUE, e.g. "
+                                         f"{SET_EXAMPLE}")
+    try:
+        parsed = tomllib.loads(f"value = {value_text}")
+    except tomllib.TOMLDecodeError:
+        parsed = {}
+    if set(parsed) != {"value"}:  # also a value that smuggles in more keys or tables
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: {value_text!r} is not one TOML value as a scene file writes it "
+            f"(0.5, [0.8, 0.2, 0.2, 1], \"brick.png\", true)")
+    return SetValue(text, material, name, parsed["value"])
+
+
+def apply_sets(args: argparse.Namespace, session: Session) -> None:
+    """--set: each material's values written as a whole, as a scene file's are
+    (Session.set_values: the value rule, ranges checked together, nothing clamped).
+    Every problem is a usage error naming its --set: the command line is at fault."""
+    given: dict[str, dict[str, SetValue]] = {}
+    for setting in args.sets:
+        if setting.name in given.setdefault(setting.material, {}):
+            raise UsageError(f"--set {setting.text}: {setting.material}.{setting.name} is "
+                             f"set twice")
+        given[setting.material][setting.name] = setting
+    problems = [problem for material, values in given.items()
+                for problem in _set_problems(session, material, values)]
+    if problems:
+        raise UsageError("; ".join(problems))
+
+
+def _set_problems(session: Session, material: str, values: dict[str, SetValue]) -> list[str]:
+    """Write one material's --set values (by property name); what refuses them, each
+    naming its --set."""
+    try:
+        session.set_values(material, {name: given.value for name, given in values.items()})
+        return []
+    except KeyError as error:  # no such material
+        return [f"--set {next(iter(values.values())).text}: {error.args[0]}"]
+    except MaterialValuesError as error:
+        reasons = {name: problem.args[0] if isinstance(problem, KeyError) else problem.reason
+                   for name, problem in error.errors.items()}
+    except MaterialValueError as error:  # a texture the scene file would refuse
+        reasons = {error.name: error.reason}
+    return [f"--set {values[name].text}: materials.{material}.{name}: {reason}"
+            for name, reason in reasons.items()]

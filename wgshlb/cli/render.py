@@ -29,6 +29,7 @@ from wgshlb.render.programs import needs_worker
 from wgshlb.render.raytracer import RayTracer, TraceStats, traceable_problems
 from wgshlb.render.renderer import BINDINGS, FrameSource, FrameStats, RenderedFrame, Renderer
 from wgshlb.session import Session
+from wgshlb.session.rendering import proven_shaders
 
 
 def register(commands: options.Commands) -> None:
@@ -56,33 +57,50 @@ def register(commands: options.Commands) -> None:
                              "shadows and reflections")
     render.add_argument("--no-shadows", action="store_true",
                         help="with --raytrace: cast no shadow rays")
-    render.add_argument("--bounces", type=int, default=1, metavar="N",
+    # None until _refuse_unused_flags has seen whether it was given.
+    render.add_argument("--bounces", type=int, metavar="N",
                         help="with --raytrace: reflections of reflections, N deep (default "
                              "1) for materials with trace = { reflectivity = R }")
     render.add_argument("--check-nan", action="store_true",
                         help="report materials whose output has NaN or Inf (exit 1 if any)")
+    options.add_set_option(render)
     options.add_loading_options(render, "every path the scene names (the scene too) must "
                                         "resolve inside DIR: for scenes you did not write")
     render.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    _refuse_unused_flags(args)
     options.check_size(args)
     scene_root = options.root(args)
     _check_outputs(args)
     cache = default_cache()
     session = options.open_session(args, cache, scene_root)
+    options.apply_sets(args, session)
     width, height = args.size or session.scene.size
     if args.raytrace:
         return _render_traced(args, session, cache, width, height)
     if args.backend == "gl":
         return _render_gl(args, session, cache, width, height)
-    # Scenes under --root are untrusted: every shader goes through the worker.
-    proven = None if scene_root is not None else ProvenShaders.default()
+    proven = proven_shaders(scene_root)
     with _early_compiler(session, proven, args.binding == "batched") as compiler, \
             Renderer(binding=args.binding, compiler=compiler, proven=proven) as renderer:
         drawn = _draw(args, session, renderer, width, height)
     return _write_render(args, cache, drawn, width, height)
+
+
+def _refuse_unused_flags(args: argparse.Namespace) -> None:
+    """Flags the chosen backend would ignore are usage errors; the defaults of those not
+    given are filled in here."""
+    bounces = options.given(args, "bounces", 1)
+    gl_layout = options.given(args, "gl_layout", options.DEFAULT_GL_LAYOUT)
+    if not args.raytrace:
+        # The rasterizers cast no shadows: --no-shadows is the tracer's until they do.
+        for flag, is_given in (("--bounces", bounces), ("--no-shadows", args.no_shadows)):
+            if is_given:
+                options.refuse_unused(flag, "without --raytrace")
+    if gl_layout and args.backend != "gl":
+        options.refuse_unused("--gl-layout", "without --backend gl")
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
@@ -124,15 +142,16 @@ def _draw(args: argparse.Namespace, session: Session, source: FrameSource, width
     """The frame, its buffers reserved in the loading budget first (the ray tracer draws
     holding the budget: it reserves its BVHs as it draws); then --frames' frames and
     --check-nan's, material by material."""
-    def frame() -> RenderedFrame:
-        return source.render(session.scene, session.actors, width, height, args.msaa)
+    def frame(coverage: bool = False) -> RenderedFrame:
+        return source.render(session.scene, session.actors, width, height, args.msaa,
+                             coverage)
 
     tracer = source if isinstance(source, RayTracer) else None
     with session.loading() as budget:
         options.check_frame_size(args, session, source, width, height, budget)
-        first = frame() if tracer is not None else None
+        first = frame(coverage=True) if tracer is not None else None
     if first is None:
-        first = frame()
+        first = frame(coverage=True)  # the PNG's alpha
     traced = tracer.last_stats if tracer is not None else None
     timings = _timed_frames(args, frame)
     reports = (check_non_finite(source, session.scene, session.actors, session.materials,
@@ -203,14 +222,16 @@ def _write_render(args: argparse.Namespace, cache: ParseCache | None, drawn: _Dr
         print("ray tracing:")
         for name in ("rays", "bounce_rays", "instances", "triangles", "bvh_nodes"):
             print(f"  {name.replace('_', ' '):<20} {getattr(drawn.traced, name)}")
-    write_png(args.output, drawn.frame.image)
+    write_png(args.output, drawn.frame.image, drawn.frame.coverage)
     print(f"wrote {args.output} ({width}x{height}, msaa {args.msaa})")
     if args.float:
         write_float(args.float, drawn.frame.image)
         print(f"wrote {args.float} (float32 shader outputs)")
     if args.stats:
         print("frame statistics:")
-        _print_stats(drawn.frame.stats, drawn.timings)
+        # Apart from the frame's own time: a cold driver cache makes the first run slow.
+        compile_ms = ("compile ms", drawn.frame.times.compile * 1000)
+        _print_stats(drawn.frame.stats, [compile_ms, *drawn.timings])
         if cache is not None:
             print(cache.report())
     if args.check_nan:

@@ -219,7 +219,8 @@ class Editor:
             **{name: _plain(getattr(camera, name)) for name in _NAVIGATED}), grouped)
 
     def select_at(self, x: float, y: float, width: int, height: int) -> None:
-        hit = pick(self.session.scene.camera, self.session.actors, x, y, width, height)
+        hit = pick(self.viewport.camera(self.session.scene), self.session.actors, x, y, width,
+                   height)
         if hit is not None:
             self.state.selection = Selection("actor", hit)
 

@@ -109,10 +109,22 @@ def material_inspector(state: EditorState, name: str) -> None:
         imgui.pop_id()
 
 
+RESET = "reset"
+
+
+def _value_width(label: str) -> float:
+    """The item width (negative: from the panel's right edge) that leaves a value widget's
+    label and the reset button after it room on the row, measured from their text."""
+    style = imgui.get_style()
+    button = imgui.calc_text_size(RESET).x + 2 * style.frame_padding.x
+    return -(imgui.calc_text_size(label).x + style.item_inner_spacing.x
+             + style.item_spacing.x + button)
+
+
 def _reset(state: EditorState, name: str, material: Material, prop: Property | TextureProperty,
            ) -> None:
     imgui.same_line()
-    clicked = imgui.small_button("reset")
+    clicked = imgui.small_button(RESET)
     mark(state.rects, f"reset:{prop.name}")
     if clicked:
         default = Material(material.shader, material.root)[prop.name]  # a new one's value
@@ -141,7 +153,9 @@ def property_row(state: EditorState, name: str, material: Material,
                 updated[element] = new
                 write(state, name, prop.name, updated)
         return
+    imgui.push_item_width(_value_width(prop.name))
     changed, new = draw_value(prop.name, widget, value)
+    imgui.pop_item_width()
     mark(state.rects, f"property:{prop.name}")
     _reset(state, name, material, prop)
     if changed:

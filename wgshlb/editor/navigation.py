@@ -67,6 +67,20 @@ def orbit(camera: Camera, dx: float, dy: float, degrees_per_pixel: float = 0.4) 
     return replace(camera, position=_tuple(position))
 
 
+def fitted(camera: Camera, image_aspect: float, panel_aspect: float) -> Camera:
+    """The scene's camera framing the scene's image (`image_aspect`, width / height) in a
+    panel of `panel_aspect`: as it is where the panel is as wide or wider (the vertical
+    field of view kept), widened vertically where it is narrower, so that the horizontal
+    field of view is the scene's and nothing the scene's image shows is cut."""
+    if panel_aspect >= image_aspect:
+        return camera
+    stretch = image_aspect / panel_aspect
+    if camera.projection == "perspective":
+        half = math.atan(math.tan(math.radians(camera.fov) / 2) * stretch)
+        return replace(camera, fov=math.degrees(2 * half))
+    return replace(camera, height=camera.height * stretch)
+
+
 def pixel_size(camera: Camera, viewport_height: int) -> float:
     """World size of one pixel at the target's depth."""
     distance = np.linalg.norm(_vec(camera.target) - _vec(camera.position))

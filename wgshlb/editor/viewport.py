@@ -4,15 +4,17 @@ Renderer draws the scene into and imgui shows. See README, "The editor"."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 import wgpu
 
+from wgshlb.editor.navigation import fitted
 from wgshlb.render.renderer import FrameTarget, Renderer
 from wgshlb.render.targets import read_image
 from wgshlb.scene.build import RenderActor
-from wgshlb.scene.model import Scene
+from wgshlb.scene.model import Camera, Scene
 
 if TYPE_CHECKING:
     from imgui_bundle import imgui
@@ -84,8 +86,18 @@ class Viewport:
         return self.texture_ref
 
     def draw(self, scene: Scene, actors: list[RenderActor]) -> None:
-        """Render the scene into the texture if something it shows changed."""
+        """Render the scene into the texture if something it shows changed, framed as
+        the scene's image (`camera`)."""
         if self.dirty and self.target is not None:
             self.dirty = False
-            plan = self.renderer.prepare(scene, actors, self.target.width, self.target.height)
+            shown = replace(scene, camera=self.camera(scene))
+            plan = self.renderer.prepare(shown, actors, self.target.width, self.target.height)
             self.renderer.execute(plan, self.target)
+
+    def camera(self, scene: Scene) -> Camera:
+        """The camera the viewport draws (and picks) with: the scene's, fitted to the
+        texture's aspect (navigation.fitted)."""
+        if self.target is None:
+            return scene.camera
+        width, height = scene.size
+        return fitted(scene.camera, width / height, self.target.width / self.target.height)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wgshlb.render.actor_table import ActorTable
 from wgshlb.render.frame_data import pixel_size
 from wgshlb.scene.meshes import MeshData, builtin_mesh
 from wgshlb.scene.model import Camera
@@ -58,3 +59,23 @@ def projected_radii(camera: Camera, radii: np.ndarray, depths: np.ndarray,
 def lod_mesh(kind: str, level: int) -> MeshData:
     """The mesh of one level, shared by every actor drawn at it."""
     return builtin_mesh(kind, int(level))
+
+
+def level_mesh_ids(table: ActorTable, camera: Camera, rows: np.ndarray, depths: np.ndarray,
+                   height: int) -> np.ndarray:
+    """The mesh id (in `table`) each of the table's `rows` is drawn with on a `height`
+    pixels view: its own, or for a tessellation of "auto" the level its size on screen
+    needs (`depths`: the centers' distances along the view axis). The rasterizers and the
+    ray tracer all ask here, so that they draw the same triangles."""
+    mesh_ids = table.mesh_ids[rows]
+    lod_ids = table.lod_ids[rows]
+    for lod_id, kind in enumerate(table.lod_kinds):
+        where = np.flatnonzero(lod_ids == lod_id)
+        if not len(where):
+            continue
+        radii = table.radii[rows[where]]
+        levels = levels_for(kind, projected_radii(camera, radii, depths[where], height))
+        for level in np.unique(levels).tolist():
+            mesh_ids[where[levels == level]] = table.mesh_id(lod_mesh(kind, level),
+                                                             f"{kind}:{level}")
+    return mesh_ids

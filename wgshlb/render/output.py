@@ -18,10 +18,20 @@ def to_8bit(image: np.ndarray) -> np.ndarray:
     return np.round(np.clip(clean, 0.0, 1.0) * 255).astype(np.uint8)
 
 
-def write_png(path: Path, image: np.ndarray) -> None:
+def png_pixels(image: np.ndarray, coverage: np.ndarray | None) -> np.ndarray:
+    """The 8-bit pixels of a frame's PNG. Nothing blends yet, so its alpha is the frame's
+    coverage (RenderedFrame.coverage: opaque where something was drawn, the background's
+    alpha elsewhere), not the shaders' alpha, which only --float keeps. Without coverage
+    (an image that is no frame, a heat map) the image's own alpha."""
+    if coverage is not None:
+        image = np.concatenate([image[..., :3], coverage[..., None]], axis=-1)
+    return to_8bit(image)
+
+
+def write_png(path: Path, image: np.ndarray, coverage: np.ndarray | None = None) -> None:
     encoded = io.BytesIO()
     # The format is named: a file object has no suffix for Pillow to go by.
-    Image.fromarray(to_8bit(image), "RGBA").save(encoded, format="PNG")
+    Image.fromarray(png_pixels(image, coverage), "RGBA").save(encoded, format="PNG")
     files.write_atomic(path, encoded.getbuffer())
 
 

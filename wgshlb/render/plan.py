@@ -32,7 +32,7 @@ from wgshlb.render.frame_data import (
     projection_matrix,
     view_matrix,
 )
-from wgshlb.render.lod import levels_for, lod_mesh, projected_radii
+from wgshlb.render.lod import level_mesh_ids
 from wgshlb.render.stats import FrameStats
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.meshes import MeshData
@@ -156,7 +156,7 @@ class FramePlanner:
         drawn = np.flatnonzero(table.visible & inside)
         stats.actors_hidden = len(table.actors) - shown
         stats.actors_culled = shown - len(drawn)
-        mesh_ids = self._level_of_detail(table, scene, drawn, -eye[drawn, 2], height)
+        mesh_ids = level_mesh_ids(table, camera, drawn, -eye[drawn, 2], height)
         material_ids = table.material_ids[drawn]
         distinct = np.flatnonzero(np.bincount(material_ids, minlength=len(table.materials)))
         answers.ask(table, distinct, self._material_group)
@@ -177,25 +177,6 @@ class FramePlanner:
                          lights_record(scene, view).tobytes(), records.tobytes(), stats)
         plan.seconds = time.perf_counter() - start
         return plan
-
-    @staticmethod
-    def _level_of_detail(table: ActorTable, scene: Scene, drawn: np.ndarray,
-                         depths: np.ndarray, height: int) -> np.ndarray:
-        """The mesh id each drawn actor is drawn with: its own, or for a tessellation of
-        "auto" the level render/lod.py chooses for its size on screen."""
-        mesh_ids = table.mesh_ids[drawn]
-        lod_ids = table.lod_ids[drawn]
-        for lod_id, kind in enumerate(table.lod_kinds):
-            where = np.flatnonzero(lod_ids == lod_id)
-            if not len(where):
-                continue
-            radii = table.radii[drawn[where]]
-            levels = levels_for(kind, projected_radii(scene.camera, radii, depths[where],
-                                                      height))
-            for level in np.unique(levels).tolist():
-                mesh_ids[where[levels == level]] = table.mesh_id(lod_mesh(kind, level),
-                                                                 f"{kind}:{level}")
-        return mesh_ids
 
 
 def _ranks(keys: list) -> np.ndarray:

@@ -7,11 +7,13 @@ program is assembled and keeps what it makes of one in `Program.gpu` (README,
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import hashlib
 import itertools
+import time
 import weakref
-from collections.abc import Callable, Hashable, Iterable
+from collections.abc import Callable, Hashable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -101,6 +103,23 @@ class ShaderState:
     layout: LayoutSignature
 
 
+class CompileClock:
+    """The seconds a backend has spent compiling programs: the worker's blocking checks
+    and what the backend builds of them (shader modules, pipelines, kernels, GL links),
+    where a cold driver cache costs (`render --stats`' `compile ms`)."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+
+    @contextlib.contextmanager
+    def __call__(self) -> Iterator[None]:
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds += time.perf_counter() - start
+
+
 def _glsl_key(glsl: str) -> str:
     return hashlib.sha256(glsl.encode("utf-8")).hexdigest()[:16]
 
@@ -131,6 +150,7 @@ class Programs:
         self.isolate = isolate or compiler is not None
         self.background = background and self.isolate
         self.errors: dict[str, list[Diagnostic]] = {}  # shader name -> why it failed
+        self.compile_clock = CompileClock()
         self._compiler = compiler
         self._own_compiler = compiler is None  # started here, so closed here
         # id(Shader) -> state, until it dies. Public for the renderer's per-material fast
@@ -227,7 +247,9 @@ class Programs:
         elif self.background:
             self._pending[self._worker().submit(assembled)] = program
         else:
-            self._answered(program, self._worker().compile(assembled))
+            with self.compile_clock():
+                diagnostics = self._worker().compile(assembled)
+            self._answered(program, diagnostics)
 
     def _answered(self, program: Program, diagnostics: list[Diagnostic]) -> None:
         """The worker's verdict; a pass is remembered as proven."""

@@ -33,6 +33,7 @@ from wgshlb.render.frame_data import (
     projection_matrix,
     view_matrix,
 )
+from wgshlb.render.lod import level_mesh_ids
 from wgshlb.render.programs import FAILED, Compiler, Programs
 from wgshlb.render.renderer import RenderedFrame, adapter_size_problem
 from wgshlb.render.resources import UNIFORM_USAGE, MaterialCache
@@ -41,7 +42,7 @@ from wgshlb.render.textures import MaterialLayouts, TextureCache
 from wgshlb.scene.build import RenderActor
 from wgshlb.scene.bvh import Bvh, build_bvh, levels, mesh_bvh
 from wgshlb.scene.meshes import MeshData
-from wgshlb.scene.model import Scene
+from wgshlb.scene.model import Camera, Scene
 
 _COMPUTE = wgpu.ShaderStage.COMPUTE
 _STORAGE = wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST | wgpu.BufferUsage.COPY_SRC
@@ -216,6 +217,14 @@ def _reflected(rays: np.ndarray, hits: np.ndarray, instances: np.ndarray,
     return out
 
 
+def _traced_mesh_ids(table: ActorTable, rows: np.ndarray, camera: Camera, view: np.ndarray,
+                     height: int) -> np.ndarray:
+    """The mesh each drawn actor is traced with: the level of detail the rasterizer draws
+    it at on an image `height` pixels high (render/lod.py)."""
+    depths = -(table.centers[rows] @ view[2, :3] + view[2, 3])
+    return level_mesh_ids(table, camera, rows, depths, height)
+
+
 @dataclass(eq=False)
 class _Frame:
     """One frame's scene on the GPU: the meshes, the instances, the materials by slot."""
@@ -306,9 +315,7 @@ class RayTracer:
             {"binding": bindings.CAMERA_BINDING, "resource": {"buffer": self._camera}},
             {"binding": bindings.LIGHTS_BINDING, "resource": {"buffer": self._lights}}])
         self._empty_group = self.device.create_bind_group(layout=self._empty_layout, entries=[])
-        self._rays_kernel = self._pipeline(
-            TRACE.expand(TRACE_RAYS_TEMPLATE),
-            [self._frame_layout, self._empty_layout, self._trace_layout])
+        self._rays_kernel: wgpu.GPUComputePipeline | None = None  # made at the first trace
         self._meshes: tuple[dict[str, MeshData], _SceneBuffers] | None = None
         self._table: ActorTable | None = None  # the actors of the last frame, as arrays
         # The flattened actors' meshes baked into world space, by their keys (the mesh's
@@ -350,10 +357,11 @@ class RayTracer:
         self.close()
 
     def _pipeline(self, glsl: str, layouts: list) -> wgpu.GPUComputePipeline:
-        module = self.device.create_shader_module(code=glsl, label="trace_comp")
-        layout = self.device.create_pipeline_layout(bind_group_layouts=layouts)
-        return self.device.create_compute_pipeline(layout=layout, compute={
-            "module": module, "entry_point": "main"})
+        with self._programs.compile_clock():
+            module = self.device.create_shader_module(code=glsl, label="trace_comp")
+            layout = self.device.create_pipeline_layout(bind_group_layouts=layouts)
+            return self.device.create_compute_pipeline(layout=layout, compute={
+                "module": module, "entry_point": "main"})
 
     def _shading_kernel(self, material: Material) -> wgpu.GPUComputePipeline:
         """The material's shader's kernel (its program's `gpu.module`)."""
@@ -380,9 +388,10 @@ class RayTracer:
         return self.device.create_buffer_with_data(data=raw, usage=_STORAGE)
 
     def render(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
-               msaa: int = 1) -> RenderedFrame:
+               msaa: int = 1, coverage: bool = False) -> RenderedFrame:
         if msaa not in SAMPLE_OFFSETS:
             raise RayTracerError(f"msaa must be 1 or 4, got {msaa}")
+        compiled = self._programs.compile_clock.seconds
         stats = FrameStats()
         trace = TraceStats()
         camera = scene.camera
@@ -394,22 +403,30 @@ class RayTracer:
                                        camera_record(camera, view, projection).tobytes())
         self.device.queue.write_buffer(self._lights, 0, lights_record(scene, view).tobytes())
         if len(drawn):
-            frame = self._prepare(table, drawn, view)
+            frame = self._prepare(table, drawn, view,
+                                  _traced_mesh_ids(table, drawn, camera, view, height))
             frame.width, frame.height, frame.samples = width, height, msaa
             frame.projection, frame.near_far = projection, (camera.near, camera.far)
             frame.background = scene.background
-            colors = self._trace_frame(scene, frame, stats, trace)
+            colors, hit = self._trace_frame(scene, frame, stats, trace)
         else:
             colors = np.broadcast_to(np.asarray(scene.background, np.float32),
                                      (width * height * msaa, 4))
+            hit = np.zeros(width * height * msaa, bool)
         image = colors.reshape(height, width, 4) if msaa == 1 else \
             colors.reshape(height, width, msaa, 4).mean(axis=2, dtype=np.float64)
+        covered = None
+        if coverage:  # as the rasterizer's resolve: the samples' mean
+            covered = np.where(hit, 1.0, scene.background[3]).reshape(height, width, msaa
+                                                                       ).mean(axis=2)
         stats.actors_drawn = len(drawn)
         stats.lights_sent = len(lights_sent(scene))
         self.last_stats = trace
         return RenderedFrame(image.astype(np.float32), stats,
                              FrameTimes(update=trace.times.get("build", 0.0),
-                                        gpu_readback=trace.times.get("gpu", 0.0)))
+                                        gpu_readback=trace.times.get("gpu", 0.0),
+                                        compile=self._programs.compile_clock.seconds - compiled),
+                             None if covered is None else covered.astype(np.float32))
 
     def _visible(self, actors: list[RenderActor]) -> tuple[ActorTable, np.ndarray]:
         """The actor table of `actors` (kept between frames) and the rows it draws: every
@@ -417,22 +434,23 @@ class RayTracer:
         table = self._table = current_table(self._table, actors)
         return table, np.flatnonzero(table.visible)
 
-    def _placed(self, table: ActorTable, rows: np.ndarray
+    def _placed(self, table: ActorTable, rows: np.ndarray, mesh_ids: np.ndarray
                 ) -> tuple[list[str], dict[str, MeshData], np.ndarray]:
         """Each drawn actor's mesh key, the meshes by key and the actors' model matrices
-        (the table's rows): an actor that FLAT_SQUEEZE or FLAT_SCALE calls flat gets its
-        mesh baked into world space (kept while it stays so) and the identity for a model."""
-        drawn = [table.actors[row] for row in rows.tolist()]
+        (the table's rows, drawn with `mesh_ids`): an actor that FLAT_SQUEEZE or
+        FLAT_SCALE calls flat gets its mesh baked into world space (kept while it stays
+        so) and the identity for a model."""
+        drawn = [table.meshes[mesh_id] for mesh_id in mesh_ids.tolist()]
         models = table.models[rows]
         scales = np.linalg.svd(models[:, :3, :3], compute_uv=False)  # descending
         flat = scales[:, 2] <= np.maximum(scales[:, 0] * FLAT_SQUEEZE, FLAT_SCALE)
-        keys = [a.mesh_key for a in drawn]
-        meshes = {a.mesh_key: a.mesh for a, f in zip(drawn, flat, strict=True) if not f}
+        keys = [key for _, key in drawn]
+        meshes = {key: mesh for (mesh, key), f in zip(drawn, flat, strict=True) if not f}
         baked: dict[str, MeshData] = {}
         for index in np.flatnonzero(flat):
-            actor, model = drawn[index], models[index]
-            key = f"{actor.mesh_key} flattened by {model[:3].tolist()}"  # exact: repr
-            mesh = baked.get(key) or self._baked.get(key) or _flattened(actor.mesh, model)
+            (own, own_key), model = drawn[index], models[index]
+            key = f"{own_key} flattened by {model[:3].tolist()}"  # exact: repr
+            mesh = baked.get(key) or self._baked.get(key) or _flattened(own, model)
             keys[index], meshes[key] = key, mesh
             baked[key] = mesh
             models[index] = np.identity(4)
@@ -465,12 +483,13 @@ class RayTracer:
         records["info"][:, 1] = slots[order]
         return records, _nodes(top, len(meshes.nodes), 0)
 
-    def _prepare(self, table: ActorTable, rows: np.ndarray, view: np.ndarray) -> _Frame:
+    def _prepare(self, table: ActorTable, rows: np.ndarray, view: np.ndarray,
+                 mesh_ids: np.ndarray) -> _Frame:
         """The frame's scene on the GPU, the table's materials by slot. The meshes' arrays
         are uploaded when they change; the top level (its nodes after the meshes', and
         the instances) every frame."""
         built = time.perf_counter()
-        keys, by_key, models = self._placed(table, rows)
+        keys, by_key, models = self._placed(table, rows, mesh_ids)
         meshes = self._scene_meshes(by_key)
         instances, top_nodes = self._instances(table.material_ids[rows], keys, models, view,
                                                meshes)
@@ -495,15 +514,17 @@ class RayTracer:
         triangle array), hit (1 or 0). No shading: what tests and benchmarks measure."""
         camera = scene.camera
         view = view_matrix(camera)
-        frame = self._prepare(*self._visible(actors), view)
+        table, rows = self._visible(actors)
+        frame = self._prepare(table, rows, view, table.mesh_ids[rows])  # no image: own meshes
         self.last_frame = frame
-        hits, _ = self._pass(np.ascontiguousarray(rays, np.float32), frame, [], FrameStats(),
-                             read_hits=True)
+        hits, _, _ = self._pass(np.ascontiguousarray(rays, np.float32), frame, [],
+                                FrameStats(), read_hits=True)
         return hits[:, [0, 1, 2, 4, 5, 6]].astype(np.float64)
 
     def _trace_frame(self, scene: Scene, frame: _Frame, stats: FrameStats,
-                     trace: TraceStats) -> np.ndarray:
-        """Each camera ray's color, its reflections (bounces) blended in."""
+                     trace: TraceStats) -> tuple[np.ndarray, np.ndarray]:
+        """Each camera ray's color, its reflections (bounces) blended in, and whether it
+        hit anything."""
         instances, materials = frame.instances, frame.materials
         trace.instances, trace.triangles = len(instances), len(frame.meshes.triangles)
         trace.bvh_nodes = frame.node_count
@@ -521,7 +542,9 @@ class RayTracer:
         for bounce in range(self.bounces + 1 if reflects else 1):
             more = bounce < self.bounces and reflects
             began = time.perf_counter()
-            hits, colors = self._pass(rays, frame, materials, stats, read_hits=more)
+            hits, colors, hit = self._pass(rays, frame, materials, stats, read_hits=more)
+            if bounce == 0:
+                camera_hit = hit  # the image's coverage
             gpu += time.perf_counter() - began
             trace.rays += len(colors)
             if not reflects:
@@ -542,7 +565,7 @@ class RayTracer:
             active, weights = active[again], weights[again] * mirror[again]
             trace.bounce_rays += len(rays)
         trace.times["gpu"] = gpu
-        return result.astype(np.float32)
+        return result.astype(np.float32), camera_hit
 
     def _scratch(self, name: str, size: int) -> wgpu.GPUBuffer:
         """A storage buffer of at least `size` bytes kept between passes (wgpu clears each
@@ -554,9 +577,11 @@ class RayTracer:
         return buffer
 
     def _pass(self, rays: np.ndarray | None, frame: _Frame, materials: list[Material],
-              stats: FrameStats, read_hits: bool) -> tuple[np.ndarray | None, np.ndarray]:
+              stats: FrameStats, read_hits: bool
+              ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
         """Trace rays, shade their hits with each material's kernel: the camera's
-        (`rays` None: made on the GPU) or `rays`. (hits if asked for, colors) read back."""
+        (`rays` None: made on the GPU) or `rays`. (hits if asked for, colors, whether
+        each ray hit) read back."""
         count = frame.camera_rays if rays is None else len(rays)
         rays_buffer = self._scratch("rays", 48 * (1 if rays is None else count))
         if rays is not None and count:
@@ -576,7 +601,7 @@ class RayTracer:
             hits[:, 4:8] = words[:, 4:8].astype(np.float32)
         shaded = np.frombuffer(self.device.queue.read_buffer(colors_buffer, 0, 16 * count),
                                np.float32)
-        return hits, shaded.reshape(count, 4)
+        return hits, shaded.reshape(count, 4), words[:, 6] == 1
 
     def _trace_group(self, frame: _Frame, passes: list[wgpu.GPUBuffer],
                      parameters: bytes) -> wgpu.GPUBindGroup:
@@ -594,6 +619,10 @@ class RayTracer:
             raise RayTracerError(f"{count} rays are more than one dispatch takes: use a "
                                  f"smaller --size")
         workgroups = -(-count // bindings.TRACE_WORKGROUP)
+        if self._rays_kernel is None:  # in the first frame's compile time
+            self._rays_kernel = self._pipeline(
+                TRACE.expand(TRACE_RAYS_TEMPLATE),
+                [self._frame_layout, self._empty_layout, self._trace_layout])
         encoder = self.device.create_command_encoder()
         compute = encoder.begin_compute_pass()
         compute.set_pipeline(self._rays_kernel)
@@ -619,6 +648,7 @@ class RayTracer:
         encoder = self.device.create_command_encoder()
         compute = encoder.begin_compute_pass()
         for slot, material in enumerate(materials):
+            kernel = self._shading_kernel(material)  # hit or not: one verdict for its code
             if not counts[slot]:
                 continue
             dispatch = self.device.create_bind_group(layout=self._dispatch_layout, entries=[
@@ -628,7 +658,7 @@ class RayTracer:
                         usage=UNIFORM_USAGE)}},
                 {"binding": bindings.resource("Shaded").binding,
                  "resource": {"buffer": shaded}}])
-            compute.set_pipeline(self._shading_kernel(material))
+            compute.set_pipeline(kernel)
             compute.set_bind_group(0, self._frame_group)
             compute.set_bind_group(1, self._materials.binding(material, stats).bind_group)
             compute.set_bind_group(2, group)

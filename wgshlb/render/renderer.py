@@ -37,6 +37,7 @@ from wgshlb.render.programs import (
     FAILED,
     PENDING,
     READY,
+    CompileClock,
     Compiler,
     Program,
     Programs,
@@ -120,6 +121,16 @@ def encode_draws(pass_: wgpu.GPURenderPassEncoder, draws: list[DrawCommand]) -> 
         pass_.draw_indexed(draw.index_count, draw.instance_count, 0, 0, draw.first_instance)
 
 
+def _coverage_draws(plan: FramePlan, meshes: MeshCache, pipeline: wgpu.GPURenderPipeline,
+                    group: wgpu.GPUBindGroup) -> list[DrawCommand]:
+    """The plan's runs, all drawn with one pipeline and material group."""
+    draws = [DrawCommand(m.index_count, r.instance_count, r.first_instance, mesh=m)
+             for r in plan.runs for m in [meshes.buffers(r.mesh_key, r.mesh)]]
+    if draws:
+        draws[0].pipeline, draws[0].bind_group = pipeline, group
+    return draws
+
+
 @dataclass
 class DrawnFrame:
     """What `execute` did: submitted, not waited for."""
@@ -133,6 +144,9 @@ class RenderedFrame:
     image: np.ndarray  # (H, W, 4) float32, the shaders' outputs
     stats: FrameStats = field(default_factory=FrameStats)
     times: FrameTimes = field(default_factory=FrameTimes)
+    # render(..., coverage=True): (H, W) float32, 1 where something was drawn, the
+    # background's alpha elsewhere (with MSAA, the samples' mean): the PNG's alpha.
+    coverage: np.ndarray | None = None
 
 
 class FrameSource(Protocol):
@@ -140,7 +154,7 @@ class FrameSource(Protocol):
     backend, the ray tracer; what --frames and --check-nan draw with."""
 
     def render(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
-               msaa: int = 1) -> RenderedFrame: ...
+               msaa: int = 1, coverage: bool = False) -> RenderedFrame: ...
 
     # The bytes a frame's targets and buffers take per sample (see frame_bytes).
     sample_bytes: int
@@ -166,9 +180,10 @@ class FragmentPipelines:
     material textures."""
 
     def __init__(self, device: wgpu.GPUDevice,
-                 layout: Callable[[int], wgpu.GPUPipelineLayout]) -> None:
+                 layout: Callable[[int], wgpu.GPUPipelineLayout], clock: CompileClock) -> None:
         self.device = device
         self._layout = layout
+        self._clock = clock
         self._vertex = vertex_module(device)
 
     def __call__(self, program: Program, color_format: str, sample_count: int,
@@ -176,12 +191,14 @@ class FragmentPipelines:
         gpu = program.gpu
         pipeline = gpu.variants.get((color_format, sample_count))
         if pipeline is None:
-            if gpu.module is None:
-                gpu.module = self.device.create_shader_module(code=program.glsl,
-                                                              label="material_frag")
-            pipeline = gpu.variants[(color_format, sample_count)] = create_material_pipeline(
-                self.device, self._vertex, gpu.module, color_format, sample_count,
-                self._layout(program.textures))
+            with self._clock():
+                if gpu.module is None:
+                    gpu.module = self.device.create_shader_module(code=program.glsl,
+                                                                  label="material_frag")
+                pipeline = create_material_pipeline(
+                    self.device, self._vertex, gpu.module, color_format, sample_count,
+                    self._layout(program.textures))
+            gpu.variants[(color_format, sample_count)] = pipeline
             stats.pipelines_compiled += 1
         return pipeline
 
@@ -236,7 +253,8 @@ class Renderer:
         self._programs = Programs(partial(assemble_fragment, batched=self.batched),
                                   isolate=isolate, background=background, compiler=compiler,
                                   proven=proven)
-        self._pipelines = FragmentPipelines(self.device, self._pipeline_layout)
+        self._pipelines = FragmentPipelines(self.device, self._pipeline_layout,
+                                            self._programs.compile_clock)
         self._states = self._programs.states
         self._textures = TextureCache(self.device)
         self._materials = MaterialCache(self.device, self._material_layout, self._textures)
@@ -403,14 +421,30 @@ class Renderer:
     # --- the frame ---
 
     def render(self, scene: Scene, actors: list[RenderActor], width: int, height: int,
-               msaa: int = 1) -> RenderedFrame:
-        """Plan, draw into the renderer's own target and read the image back."""
+               msaa: int = 1, coverage: bool = False) -> RenderedFrame:
+        """Plan, draw into its own target, read the image back (and its `coverage`)."""
+        compiled = self._programs.compile_clock.seconds
         target = self.offscreen_target(width, height, msaa)
-        drawn = self.execute(self.prepare(scene, actors, width, height), target)
+        plan = self.prepare(scene, actors, width, height)
+        drawn = self.execute(plan, target)
         start = time.perf_counter()
         image = self.read_back(target)
         drawn.times.gpu_readback = time.perf_counter() - start
-        return RenderedFrame(image, drawn.stats, drawn.times)
+        covered = self._coverage(plan, target) if coverage else None
+        drawn.times.compile = self._programs.compile_clock.seconds - compiled
+        return RenderedFrame(image, drawn.stats, drawn.times, covered)
+
+    def _coverage(self, plan: FramePlan, target: FrameTarget) -> np.ndarray:
+        """The plan drawn by the opaque fallback over the background's alpha: its alpha."""
+        pipeline = self._pipelines(self._programs.fallback, target.format, target.sample_count,
+                                   FrameStats())
+        draws = _coverage_draws(plan, self._meshes, pipeline, self._fallback_binding())
+        encoder = self.device.create_command_encoder()
+        pass_ = self.begin_pass(encoder, target, (0.0, 0.0, 0.0, plan.background[3]))
+        encode_draws(pass_, draws)
+        pass_.end()
+        self.device.queue.submit([encoder.finish()])
+        return self.read_back(target)[..., 3]
 
     def prepare(self, scene: Scene, actors: list[RenderActor], width: int,
                 height: int) -> FramePlan:

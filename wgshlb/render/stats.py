@@ -41,3 +41,4 @@ class FrameTimes:
     encode: float = 0.0
     submit: float = 0.0
     gpu_readback: float = 0.0  # waiting for the GPU and copying the image back
+    compile: float = 0.0  # compiling programs (programs.CompileClock), within the above

@@ -4,6 +4,7 @@ library, meshes, and actors; every error at its scene-file key. `load_mesh` and
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,7 +12,9 @@ from wgshlb import files
 from wgshlb.changes import ChangeCounter
 from wgshlb.glsl.targets import DEFAULT_TARGET
 from wgshlb.language.cache import ParseCache
-from wgshlb.language.library import Library, load_library
+from wgshlb.language.library import Library, load_library, shipped_beneath
+from wgshlb.language.model import Shader
+from wgshlb.language.types import SAMPLING_FUNCTIONS
 from wgshlb.material import Material, MaterialValueError, MaterialValuesError
 from wgshlb.scene.meshes import (
     BUILTIN_MESHES,
@@ -67,8 +70,9 @@ class BuiltScene:
 
 def scene_library(file: SceneFile, cache: ParseCache | None = None,
                   root: Path | None = None) -> Library:
-    """The shaders the scene's `shaders` paths name, relative to the scene file; a path
-    the policy refuses (files.shader_files) is an error at the `shaders` key, unread."""
+    """The shaders the scene's `shaders` paths name, relative to the scene file, over the
+    shipped ones (which they override by name); a path the policy refuses
+    (files.shader_files) is an error at the `shaders` key, unread."""
     paths: list[Path] = []
     for entry in file.scene.shaders:
         try:
@@ -76,6 +80,9 @@ def scene_library(file: SceneFile, cache: ParseCache | None = None,
         except files.PathRefused as error:
             file.error(("shaders",), f"shaders: {error}")
     library = load_library(paths, cache, SCENE_RULES)
+    # As the scene names them, relative to its file.
+    library.searched = [f"shaders = {json.dumps(file.scene.shaders)}"] if paths else []
+    library.shaders.update((s.name, s) for s in shipped_beneath(library, cache, SCENE_RULES))
     for diagnostic in library.diagnostics:
         file.diagnostics.append(diagnostic)
     return library
@@ -90,10 +97,8 @@ def build_materials(file: SceneFile, library: Library,
     for name, spec in file.scene.materials.items():
         shader = library.shaders.get(spec.shader)
         if shader is None:
-            known = ", ".join(sorted(library.shaders)) or "none"
             file.error(("materials", name, "shader"),
-                       f"materials.{name}.shader: unknown shader '{spec.shader}' "
-                       f"(the library has: {known})")
+                       f"materials.{name}.shader: {library.unknown_shader(spec.shader)}")
             continue
         if shader.name not in checked:
             checked.add(shader.name)
@@ -143,19 +148,20 @@ def load_mesh(folder: Path, kind: str, tessellation: int | None,
 
 def _mesh(file: SceneFile, kind: str, tessellation: int | None, index: int,
           cache: dict[str, MeshData], root: Path | None = None) -> tuple[str, MeshData] | None:
-    """The actor's mesh and its key, or None after an error at the actor's mesh key. A
-    mesh's warnings (an OBJ without texture coordinates) are reported at the first actor
-    that loads it."""
-    known = len(cache)
+    """The actor's mesh and its key, or None after an error at the actor's mesh key."""
     try:
-        key, mesh = load_mesh(file.folder, kind, tessellation, cache, root)
+        return load_mesh(file.folder, kind, tessellation, cache, root)
     except MeshError as error:
         file.error(("actors", index, "mesh"), f"actors[{index}].mesh: {error}")
         return None
-    if len(cache) > known:  # loaded now, not shared with an earlier actor
-        for warning in mesh.warnings:
-            file.warn(("actors", index, "mesh"), f"actors[{index}].mesh: {warning}")
-    return key, mesh
+
+
+def samples_texture(shader: Shader) -> bool:
+    """Whether the shader's code samples one of its textures (the only use the checker
+    lets code make of a texture): what a mesh's texture coordinates matter to."""
+    return bool(shader.textures) and any(
+        call[1] in SAMPLING_FUNCTIONS for function in shader.functions
+        for call in function.calls(shader.source))
 
 
 def render_actor(actor: Actor, mesh_key: str, mesh: MeshData, material: Material) -> RenderActor:
@@ -180,12 +186,19 @@ def build_scene(file: SceneFile, cache: ParseCache | None = None,
     library = scene_library(file, cache, root)
     materials = build_materials(file, library, root)
     meshes: dict[str, MeshData] = {}
+    warned: set[str] = set()  # the meshes whose warnings were reported
     actors: list[RenderActor] = []
     for index, actor in enumerate(file.scene.actors):
         mesh = _mesh(file, actor.mesh, actor.tessellation, index, meshes, root)
         material = materials.get(actor.material)
         if mesh is None or material is None:
             continue
+        # A mesh's warnings (an OBJ without texture coordinates) at the first actor that
+        # samples a texture on it: elsewhere the coordinates are never read.
+        if mesh[0] not in warned and samples_texture(material.shader):
+            warned.add(mesh[0])
+            for warning in mesh[1].warnings:
+                file.warn(("actors", index, "mesh"), f"actors[{index}].mesh: {warning}")
         actors.append(render_actor(actor, mesh[0], mesh[1], material))
     file.raise_errors()
     return BuiltScene(file, library, materials, actors)

@@ -538,8 +538,20 @@ def builtin_mesh(kind: str, tessellation: int | None = None) -> MeshData:
 # --------------------------------------------------------------------------- OBJ
 
 
-def _smooth_normals(positions: F64, faces: I64) -> F64:
-    """Angle-weighted vertex normals (the weighting trimesh uses), not yet normalized.
+# Faces that meet at more than this angle keep a hard edge between them in an OBJ's
+# computed normals (Unity's default smoothing angle: a cube stays a cube, a 12-sided
+# cylinder's sides, 30 degrees apart, are smooth).
+CREASE_DEGREES = 60.0
+# A position shared by more corners than this (a fine fan's pole) is smoothed as a whole:
+# the crease test compares every pair of its corners.
+_MAX_FAN = 256
+
+
+def _corner_normals(positions: F64, faces: I64) -> F64:
+    """(T * 3, 3) a normal per face corner, not yet normalized: the angle-weighted sum (the
+    weighting trimesh uses) of the normals of the faces at the corner's position within
+    CREASE_DEGREES of its own face's. Vertices are welded by position first, so that those
+    split only for texture coordinates (a UV seam) get the same normal.
 
     Computed here rather than through ``trimesh.Trimesh.vertex_normals``, which needs scipy
     (trimesh < 5) or logs a traceback without it before falling back (trimesh 5.2).
@@ -552,12 +564,32 @@ def _smooth_normals(positions: F64, faces: I64) -> F64:
         e2 = tri[:, (corner + 2) % 3] - tri[:, corner]
         cross = np.linalg.norm(np.cross(e1, e2), axis=1)
         weights[:, corner] = np.arctan2(cross, np.einsum("ij,ij->i", e1, e2))
-    flat = faces.reshape(-1)
-    contrib = (weights[:, :, None] * face_normals[:, None, :]).reshape(-1, 3)
-    count = positions.shape[0]
-    return np.stack(
-        [np.bincount(flat, weights=contrib[:, k], minlength=count) for k in range(3)], axis=1
-    )
+    _, welded = np.unique(positions + 0.0, axis=0, return_inverse=True)  # -0.0 is 0.0
+    place = welded.reshape(-1)[faces.reshape(-1)]  # each corner's welded position
+    corner_normals = np.repeat(face_normals, 3, axis=0)
+    contrib = weights.reshape(-1, 1) * corner_normals
+    order = np.argsort(place, kind="stable")
+    place, normal, part = place[order], corner_normals[order], contrib[order]
+    summed = part.copy()
+    fan = np.bincount(place)[place]
+    limit = math.cos(math.radians(CREASE_DEGREES))
+    # Corner i and corner i + step of one position, for every step its fan spans.
+    for step in range(1, min(int(fan.max(initial=0)), _MAX_FAN + 1)):
+        first = np.flatnonzero(place[:-step] == place[step:])
+        if not len(first):
+            break
+        second = first + step
+        close = np.einsum("ij,ij->i", normal[first], normal[second]) >= limit
+        first, second = first[close], second[close]
+        summed[first] += part[second]
+        summed[second] += part[first]
+    large = fan > _MAX_FAN
+    if large.any():
+        whole = np.stack([np.bincount(place, weights=part[:, k]) for k in range(3)], axis=1)
+        summed[large] = whole[place[large]]
+    result = np.empty_like(summed)
+    result[order] = summed
+    return result
 
 
 def _one_line(error: BaseException) -> str:
@@ -677,19 +709,30 @@ def _checked_part(part: _Part, fail: _ObjFailure) -> None:
             raise fail(f"its {what} do not fit in float32")
 
 
-def _part_normals(positions: F64, faces: I64, file_normals: F64 | None) -> F64:
-    """The file's normals where usable, smooth angle-weighted ones elsewhere."""
-    computed = _smooth_normals(positions, faces)
-    if file_normals is None:
-        return computed
-    # Finite and within float32 before the length is taken: squaring a larger component
-    # would overflow (and make numpy warn).
-    usable = np.isfinite(file_normals).all(axis=1) & (
-        np.abs(file_normals).max(axis=1) <= np.finfo(np.float32).max
-    )
-    stored = np.where(usable[:, None], file_normals, 0.0)
-    usable &= np.linalg.norm(stored, axis=1) > 1e-12
-    return np.where(usable[:, None], stored, computed)
+def _smoothed(part: _Part) -> tuple[F64, F64, F64 | None, I64]:
+    """A part's positions, normals, texture coordinates and faces: the file's normals where
+    usable, else _corner_normals; a vertex whose corners get different normals (at a
+    crease) is split into one vertex per normal."""
+    positions, faces, file_normals, file_uv = part
+    corners = faces.reshape(-1)
+    normals = _corner_normals(positions, faces)
+    if file_normals is not None:
+        # Finite and within float32 before the length is taken: squaring a larger
+        # component would overflow (and make numpy warn).
+        usable = np.isfinite(file_normals).all(axis=1) & (
+            np.abs(file_normals).max(axis=1) <= np.finfo(np.float32).max
+        )
+        stored = np.where(usable[:, None], file_normals, 0.0)
+        usable &= np.linalg.norm(stored, axis=1) > 1e-12
+        normals = np.where(usable[corners, None], stored[corners], normals)
+    # One vertex per (vertex, normal) its corners have: unused vertices go too. The
+    # normals as stored (unit, float32), so that sums apart by rounding alone are one.
+    normals = _normalize(normals).astype(np.float32).astype(np.float64)
+    keys = np.concatenate([corners[:, None].astype(np.float64), normals], axis=1)
+    unique, remap = np.unique(keys, axis=0, return_inverse=True)
+    source = unique[:, 0].astype(np.int64)
+    return (positions[source], unique[:, 1:], None if file_uv is None else file_uv[source],
+            remap.reshape(-1, 3))
 
 
 def _merged(parts: list[_Part], fail: _ObjFailure) -> tuple[F64, F64, F64, I64, int]:
@@ -700,12 +743,11 @@ def _merged(parts: list[_Part], fail: _ObjFailure) -> tuple[F64, F64, F64, I64, 
     untextured = 0
     for part in parts:
         _checked_part(part, fail)
-        positions, faces, file_normals, file_uv = part
+        positions, normals, file_uv, faces = _smoothed(part)
         if file_uv is None:
             file_uv = np.zeros((positions.shape[0], 2))
             untextured += faces.shape[0]
-        merged.append((positions, _part_normals(positions, faces, file_normals), file_uv,
-                       faces + offset))
+        merged.append((positions, normals, file_uv, faces + offset))
         offset += positions.shape[0]
     positions, normals, texcoords, faces = (np.concatenate(column)
                                             for column in zip(*merged, strict=True))
@@ -728,7 +770,8 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
     """Load a Wavefront OBJ file (all its objects merged) as one triangle mesh.
 
     Polygons are triangulated, vertex normals from the file are used where present (and
-    normalized), otherwise smooth angle-weighted normals are computed. Texture coordinates
+    normalized), otherwise angle-weighted normals are computed over the faces at each
+    position, split where faces meet at over CREASE_DEGREES (_corner_normals). Texture coordinates
     (``vt``) are kept as the file gives them; faces without them get (0, 0), and a warning
     in :attr:`MeshData.warnings` says so. Vertices that no face uses are dropped.
     Raises :class:`MeshError` for a missing, unreadable or empty file, one that is not a
@@ -759,14 +802,9 @@ def load_obj(path: str | os.PathLike[str]) -> MeshData:
         raise fail(f"malformed OBJ data ({_one_line(error)})") from error
     if not parts:
         raise fail("it contains no triangles")
+    # Vertices that no face uses are dropped on the way (_smoothed).
     positions, normals, texcoords, faces, untextured = _merged(parts, fail)
     warnings = _uv_warnings(path, text, untextured, faces.shape[0])
-
-    # Drop vertices that no face uses.
-    used, remap = np.unique(faces.reshape(-1), return_inverse=True)
-    positions, normals, texcoords = positions[used], normals[used], texcoords[used]
-    faces = remap.reshape(-1, 3)
-
     normals = _normalize(normals)
     # A vertex touched only by degenerate triangles has no direction; give it +Y.
     normals[np.linalg.norm(normals, axis=1) == 0.0] = (0.0, 1.0, 0.0)

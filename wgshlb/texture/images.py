@@ -176,7 +176,11 @@ def load_image(path: Path, shown: str | None = None,
         # pin old pixels to the new file's key.
         info = os.stat(path)
     except OSError as error:
-        raise ImageError(f"cannot read image {name}: {files.os_reason(error)}") from None
+        # Where it was looked for: `shown` is the path as its scene or shader wrote it.
+        searched = os.path.realpath(path)
+        where = f" ({searched})" if searched != name else ""
+        raise ImageError(f"cannot read image {name}{where}: {files.os_reason(error)}"
+                         ) from None
     real = os.path.realpath(path)
     key = ("file", real, info.st_mtime_ns, info.st_size, info.st_ino)
     image = _cached(real, key)
