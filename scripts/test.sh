@@ -15,4 +15,5 @@ lint-imports
 echo "== structure (import cycles counting every import, class and function sizes)"
 python scripts/check_structure.py
 echo "== pytest"
-python -m pytest -q -rs -p no:cacheprovider "$@"
+# One worker a core (pytest-xdist): 7.4 min instead of 11.5 on 2 cores.
+python -m pytest -q -rs -p no:cacheprovider -n "$(nproc)" "$@"
