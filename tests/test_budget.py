@@ -107,10 +107,6 @@ def test_an_item_over_the_budget_is_refused_naming_the_largest_items() -> None:
     assert "image a.png (40.0 MiB), mesh b (30.0 MiB)" in text
     assert "--memory-budget" in text
     assert budget.held == 70 * MIB  # nothing of the refused item was counted
-    budget.retain(["b"])
-    assert budget.held == 30 * MIB
-    budget.reserve("c", "mesh c", 20 * MIB, building=20 * MIB)
-    assert budget.held == 50 * MIB
 
 
 @pytest.mark.parametrize(("kind", "levels"), [

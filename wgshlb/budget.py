@@ -12,7 +12,7 @@ down through every call. The base layer: it imports nothing else of wgshlb.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Hashable, Iterable, Iterator
+from collections.abc import Hashable, Iterator
 from contextvars import ContextVar
 from dataclasses import dataclass, field
 
@@ -74,12 +74,6 @@ class MemoryBudget:
         """Correct an item's estimate to the bytes it was found to keep once built."""
         if key in self._items:
             self._items[key] = (self._items[key][0], kept)
-
-    def retain(self, keys: Iterable[Hashable]) -> None:
-        """Forget every item whose key is not in `keys` (what the load no longer holds)."""
-        live = set(keys)
-        for key in [k for k in self._items if k not in live]:
-            del self._items[key]
 
     @contextlib.contextmanager
     def active(self) -> Iterator[MemoryBudget]:

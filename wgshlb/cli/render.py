@@ -10,7 +10,6 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,6 @@ import numpy as np
 from wgshlb import files
 from wgshlb.cli import options
 from wgshlb.diagnostics import DiagnosticError
-from wgshlb.glsl.assemble import assemble_fragment
 from wgshlb.glsl.compile import IsolatedCompiler
 from wgshlb.glsl.proven import ProvenShaders
 from wgshlb.language.cache import ParseCache, default_cache
@@ -27,7 +25,14 @@ from wgshlb.render.nan_check import NonFiniteReport, check_non_finite
 from wgshlb.render.output import write_float, write_png
 from wgshlb.render.programs import needs_worker
 from wgshlb.render.raytracer import RayTracer, TraceStats, traceable_problems
-from wgshlb.render.renderer import BINDINGS, FrameSource, FrameStats, RenderedFrame, Renderer
+from wgshlb.render.renderer import (
+    BINDINGS,
+    FrameSource,
+    FrameStats,
+    RenderedFrame,
+    Renderer,
+    fragment_assembler,
+)
 from wgshlb.session import Session
 from wgshlb.session.rendering import proven_shaders
 
@@ -120,7 +125,7 @@ def _early_compiler(session: Session, proven: ProvenShaders | None,
     renderer will send a shader the scene draws to it (render/programs.py); else none is
     started at all."""
     shaders = {id(a.material.shader): a.material.shader for a in session.actors}
-    if not needs_worker(shaders.values(), partial(assemble_fragment, batched=batched), proven):
+    if not needs_worker(shaders.values(), fragment_assembler(batched), proven):
         return contextlib.nullcontext()
     compiler = IsolatedCompiler()
     compiler.warm_up()

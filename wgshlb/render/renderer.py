@@ -37,6 +37,7 @@ from wgshlb.render.programs import (
     FAILED,
     PENDING,
     READY,
+    Assemble,
     CompileClock,
     Compiler,
     Program,
@@ -211,6 +212,12 @@ def adapter_size_problem(device: wgpu.GPUDevice, width: int, height: int) -> str
     return None
 
 
+def fragment_assembler(batched: bool) -> Assemble:
+    """How the rasterizer makes a Shader's GLSL: its programs', and what a caller asks
+    to know which shaders those programs will send to the compile worker."""
+    return partial(assemble_fragment, batched=batched)
+
+
 class Renderer:
     """Owns the GPU objects: pipelines, material and mesh buffers, frame blocks, targets.
 
@@ -250,7 +257,7 @@ class Renderer:
         # The material group's layout, and so the pipeline layout, per count of textures.
         self._material_layout = MaterialLayouts(self.device)
         self._pipeline_layouts: dict[int, wgpu.GPUPipelineLayout] = {}
-        self._programs = Programs(partial(assemble_fragment, batched=self.batched),
+        self._programs = Programs(fragment_assembler(self.batched),
                                   isolate=isolate, background=background, compiler=compiler,
                                   proven=proven)
         self._pipelines = FragmentPipelines(self.device, self._pipeline_layout,
